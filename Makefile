@@ -1,0 +1,45 @@
+# Dyad Studio. `make serve` sets up and runs the studio; `make test` sets up and runs every check.
+# Both build the virtualenv from nothing and install the Debian packages offscreen rendering needs.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+# Mesa's EGL and its software (llvmpipe) driver: MuJoCo renders the robots' cameras with them on CPU.
+APT_PACKAGES := libegl1 libgl1-mesa-dri libgles2 libglvnd0
+export MUJOCO_GL ?= egl
+
+.PHONY: setup system-deps serve demo test lint bench clean
+
+setup: system-deps $(VENV)/.installed
+
+system-deps:
+	@missing=""; for p in $(APT_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $@
+
+serve: setup
+	$(VENV)/bin/dyad demo
+
+demo: serve
+
+lint: setup
+	$(VENV)/bin/ruff check .
+
+test: setup lint
+	$(PY) -m pytest -q
+
+bench: setup
+	$(PY) benchmarks/bench_world.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache

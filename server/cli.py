@@ -1,0 +1,54 @@
+"""The `dyad` command line. Subcommands import what they need when they run, so `dyad --help` is instant."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _worlds(args: argparse.Namespace) -> int:
+    from sim.scenarios import SCENARIOS
+
+    width = max(len(n) for n in SCENARIOS)
+    for name, spec in SCENARIOS.items():
+        print(f"{name:<{width}}  {spec.robot:<7} {spec.description}")
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from sim.demo import run_demo
+
+    return run_demo(args.out, seed=args.seed)
+
+
+def _protocols(args: argparse.Namespace) -> int:
+    from studies.protocol import list_protocols, load_named
+
+    for name in list_protocols():
+        p = load_named(name)
+        summary = p.description.strip().splitlines()[0] if p.description else ""
+        print(f"{name:<16} v{p.version:<6} {p.scenario:<18} {p.hash[:12]}  {summary}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dyad", description="Dyad Studio: people teach and help learning robots.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("worlds", help="list the simulated scenarios")
+    p.set_defaults(func=_worlds)
+    p = sub.add_parser("demo", help="run every scenario with a simulated person and save pictures of it")
+    p.add_argument("--out", default="data/demo", help="folder for the pictures (default: data/demo)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_demo)
+    p = sub.add_parser("protocols", help="list the study protocols")
+    p.set_defaults(func=_protocols)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,113 @@
+"""Names resolved to MuJoCo ids once per compiled scene: groups, grabbable bodies, sensors, objects."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from sim.scene import SceneXml
+
+_FREE = int(mujoco.mjtJoint.mjJNT_FREE)
+
+
+@dataclass(frozen=True)
+class Group:
+    """One actuator group of the robot (e.g. "left_arm"): position servos on joints, in command order."""
+
+    name: str
+    actuators: np.ndarray  # actuator ids
+    qpos: np.ndarray  # qpos addresses of the actuated joints
+    qvel: np.ndarray
+    low: np.ndarray  # ctrl range [rad]
+    high: np.ndarray
+
+
+class ModelIndex:
+    def __init__(self, model: mujoco.MjModel, scene: SceneXml, free_objects: tuple[str, ...]):
+        m = model
+        self.groups: dict[str, Group] = {}
+        for gname, acts in scene.robot.groups.items():
+            ids = np.array([m.actuator(a).id for a in acts], dtype=int)
+            joints = m.actuator_trnid[ids, 0]
+            self.groups[gname] = Group(
+                gname,
+                ids,
+                m.jnt_qposadr[joints].astype(int),
+                m.jnt_dofadr[joints].astype(int),
+                m.actuator_ctrlrange[ids, 0].copy(),
+                m.actuator_ctrlrange[ids, 1].copy(),
+            )
+        joint_group = {int(m.actuator_trnid[a, 0]): g.name for g in self.groups.values() for a in g.actuators}
+        root = m.body(scene.robot.root_body).id
+        self.robot_bodies = tuple(
+            m.body(b).name for b in range(m.nbody) if _descends(m, b, root) and m.body_geomnum[b] > 0
+        )
+        self.free_objects = free_objects
+        self.free_qpos = {name: int(m.jnt_qposadr[m.body(name).jntadr[0]]) for name in free_objects}
+        for name in free_objects:
+            assert m.jnt_type[m.body(name).jntadr[0]] == _FREE, name
+        # The groups a person moves when holding a robot body: those of the actuated joints on its chain.
+        self.teach_groups: dict[str, tuple[str, ...]] = {}
+        for name in self.robot_bodies:
+            groups: list[str] = []
+            b = m.body(name).id
+            while b != 0:
+                for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
+                    g = joint_group.get(j)
+                    if g is not None and g not in groups:
+                        groups.append(g)
+                b = int(m.body_parentid[b])
+            self.teach_groups[name] = tuple(reversed(groups))
+        self.grabbable = self.robot_bodies + free_objects
+        # How far from a body's origin its surface can be: bounds a plausible grab point.
+        self.body_radius = {name: _body_radius(m, m.body(name).id) for name in self.grabbable}
+        self.cameras = scene.cameras
+        self.fingertip_sensors = {
+            m.sensor(s).name[: -len("_tip_force")]: (
+                int(m.sensor_adr[s]),
+                int(m.sensor_adr[m.sensor(m.sensor(s).name.replace("_force", "_torque")).id]),
+            )
+            for s in range(m.nsensor)
+            if m.sensor(s).name.endswith("_tip_force")
+        }
+        self.ir_sensors = {
+            m.sensor(s).name.removeprefix("katana_ir_"): int(m.sensor_adr[s])
+            for s in range(m.nsensor)
+            if m.sensor_type[s] == mujoco.mjtSensor.mjSENS_RANGEFINDER
+        }
+        self.touch_sensors = {
+            m.sensor(s).name.removeprefix("katana_force_"): int(m.sensor_adr[s])
+            for s in range(m.nsensor)
+            if m.sensor_type[s] == mujoco.mjtSensor.mjSENS_TOUCH
+        }
+        self.grasp_sites = {m.site(s).name: s for s in range(m.nsite) if m.site(s).name.endswith(("_grasp", "_tcp"))}
+        self.avatar = int(m.body_mocapid[m.body("avatar").id])
+        self.avatar_hand = int(m.body_mocapid[m.body("avatar_hand").id])
+        self.card = int(m.body_mocapid[m.body("card").id])
+        self.bodies_with_geoms = tuple(b for b in range(m.nbody) if m.body_geomnum[b] > 0)
+        self.body_names = tuple(m.body(b).name or "world" for b in self.bodies_with_geoms)
+
+    def joints_of(self, groups: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """Actuator ids and qpos addresses of the given groups, concatenated."""
+        if not groups:
+            return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+        return (
+            np.concatenate([self.groups[g].actuators for g in groups]),
+            np.concatenate([self.groups[g].qpos for g in groups]),
+        )
+
+
+def _descends(m: mujoco.MjModel, body: int, root: int) -> bool:
+    while body > 0:
+        if body == root:
+            return True
+        body = int(m.body_parentid[body])
+    return False
+
+
+def _body_radius(m: mujoco.MjModel, body: int) -> float:
+    start, n = m.body_geomadr[body], m.body_geomnum[body]
+    radii = [np.linalg.norm(m.geom_pos[g]) + m.geom_rbound[g] for g in range(start, start + n)]
+    return float(max(radii, default=0.05))

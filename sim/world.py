@@ -1,0 +1,388 @@
+"""World: one MuJoCo scene stepped by robot commands and human inputs, sensed as the robot senses it.
+
+Only one thread may use a World (it owns the MjData and, with EGL, its renderer). A step is one control
+period of `control_dt`, several physics steps of 2 ms; inputs are applied as physics in every one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from sim.cameras import CameraRig
+from sim.errors import InvalidCommandError, InvalidInputError
+from sim.geometry import GEOM_KINDS, GeomSpec, Pose
+from sim.inputs import Drag, Grab, HideCard, HumanInput, Presence, Press, Release, ShowCard
+from sim.interaction import HumanHand
+from sim.model_index import ModelIndex
+from sim.models.katana import IR_RANGE
+from sim.models.props import PARKED
+from sim.observation import GroundTruth, Observation
+from sim.scenarios import Scenario, get_scenario
+
+STATE_VERSION = 1
+WORKSPACE_RADIUS = 4.0  # a grab target further than this from the origin is absurd [m]
+CARD_COLOURS = ("white",)
+BUTTONS = {"katana": ("gripper",), "dexter": ()}
+RANGE_TOLERANCE = 1e-9  # [rad]: commands beyond a joint range by more than this are refused
+Command = Mapping[str, "np.ndarray | list[float] | tuple[float, ...]"]
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    control_dt: float = 0.01  # one World.step [s]: 5 physics steps
+    camera_rate_hz: float = 10.0
+    image_width: int = 80
+    image_height: int = 60
+    render_cameras: bool = True
+    leash: float = 0.10  # [m]
+    teach_damping: float = 2.0  # servo damping while a person holds the arm [N m s/rad]
+    card_distance: float = 0.2  # the card is held this far in front of the camera [m]
+    button_hold: float = 0.3  # a press reads as pressed this long [s]
+
+
+@dataclass
+class WorldState:
+    """A checkpoint: the full physics state plus what the person is doing. Restores bit-identically."""
+
+    scenario: str
+    physics: np.ndarray
+    grab: dict | None
+    card_shown: bool
+    present: bool
+    button_until: dict[str, float]
+    next_render: float
+    version: int = STATE_VERSION
+
+
+@dataclass
+class _Person:
+    present: bool = False
+    card_shown: bool = False
+    button_until: dict[str, float] = field(default_factory=dict)
+
+
+class World:
+    def __init__(self, config: WorldConfig | None = None):
+        self.config = config or WorldConfig()
+        self.scenario: Scenario | None = None
+        self.model: mujoco.MjModel | None = None
+        self.data: mujoco.MjData | None = None
+        self._n_substeps = max(1, round(self.config.control_dt / 0.002))
+
+    # -- lifecycle ------------------------------------------------------------------------------------
+    def reset(
+        self,
+        scenario: str,
+        seed: int | np.random.Generator = 0,
+        placement: Mapping[str, tuple[float, float]] | None = None,
+        person_present: bool | None = None,
+    ) -> Observation:
+        """Start an episode: build the scene (once per scenario), place objects, person away or present."""
+        spec = get_scenario(scenario)
+        rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        placed = spec.placement(rng, placement)  # validates before anything changes
+        if self.scenario is None or self.scenario.name != spec.name:
+            self._build(spec)
+        m, d = self.model, self.data
+        self.hand.stop()
+        mujoco.mj_resetData(m, d)
+        for name, (x, y) in placed.items():
+            adr = self.index.free_qpos[name]
+            d.qpos[adr : adr + 3] = (x, y, spec.table_top + spec.objects[name].half_height + 0.001)
+            d.qpos[adr + 3 : adr + 7] = (1.0, 0.0, 0.0, 0.0)
+        self.person = _Person(present=spec.person_present if person_present is None else person_present)
+        self._place_person()
+        mujoco.mj_forward(m, d)
+        d.ctrl[:] = 0.0
+        for g in self.index.groups.values():
+            d.ctrl[g.actuators] = d.qpos[g.qpos]
+        self._images: dict[str, np.ndarray] = {}
+        self._image_time: float | None = None
+        self._next_render = 0.0
+        return self._observe()
+
+    def _build(self, spec: Scenario) -> None:
+        self.close()
+        scene = spec.build()
+        self.scene_xml = scene
+        self.model = mujoco.MjModel.from_xml_string(scene.xml)
+        self.data = mujoco.MjData(self.model)
+        self.scenario = spec
+        self.index = ModelIndex(self.model, scene, tuple(spec.objects))
+        self.hand = HumanHand(self.model, self.data, self.config.leash, self.config.teach_damping)
+        c = self.config
+        self.rig = CameraRig(self.model, scene.cameras, c.image_width, c.image_height)
+        self._card_cam = self.model.camera(spec.reward_camera).id
+        self._geometry = _geometry(self.model, self.index)
+
+    def close(self) -> None:
+        rig = getattr(self, "rig", None)
+        if rig is not None:
+            rig.close()
+
+    @property
+    def groups(self) -> dict[str, int]:
+        """Actuator groups and their sizes: the shape of a command."""
+        return {name: len(g.actuators) for name, g in self.index.groups.items()}
+
+    # -- stepping -------------------------------------------------------------------------------------
+    def step(self, command: Command | None = None, inputs: Iterable[HumanInput] = ()) -> Observation:
+        """Apply a command (joint targets per group) and the person's inputs, advance one control step."""
+        m, d = self.model, self.data
+        targets = self._validate_command(command or {})
+        actions = [self._validate_input(event) for event in inputs]
+        for action in actions:
+            action()
+        held = self.hand.grab.groups if self.hand.grab is not None else ()
+        for gname, values in targets.items():
+            if gname not in held:  # a held arm follows the person, not the controller
+                d.ctrl[self.index.groups[gname].actuators] = values
+        if self.person.card_shown or (self.person.present and self.hand.grab is not None):
+            # The card and the avatar's hand follow frames of the current state, not of the last step's
+            # start (what mj_step leaves in xpos), so that a restored checkpoint steps bit-identically.
+            mujoco.mj_kinematics(m, d)
+        self._place_person()
+        if self.hand.grab is None:
+            mujoco.mj_step(m, d, nstep=self._n_substeps)
+        else:
+            for _ in range(self._n_substeps):
+                mujoco.mj_step1(m, d)  # positions and velocities first, so the spring pulls from where
+                self.hand.apply()  # the hand really is, then actuation and integration
+                mujoco.mj_step2(m, d)
+        return self._observe()
+
+    def _validate_command(self, command: Command) -> dict[str, np.ndarray]:
+        out = {}
+        for gname, values in command.items():
+            group = self.index.groups.get(gname)
+            if group is None:
+                raise InvalidCommandError(f"unknown actuator group {gname!r}; groups: {sorted(self.index.groups)}")
+            try:
+                arr = np.asarray(values, dtype=float)
+            except (TypeError, ValueError):
+                raise InvalidCommandError(f"group {gname!r}: targets must be numbers [rad], got {values!r}") from None
+            if arr.shape != group.low.shape:
+                raise InvalidCommandError(
+                    f"group {gname!r} takes {group.low.shape[0]} joint targets, got shape {arr.shape}"
+                )
+            if not np.all(np.isfinite(arr)):
+                raise InvalidCommandError(f"group {gname!r}: targets must be finite, got {arr.tolist()}")
+            bad = (arr < group.low - RANGE_TOLERANCE) | (arr > group.high + RANGE_TOLERANCE)
+            if np.any(bad):
+                i = int(np.argmax(bad))
+                raise InvalidCommandError(
+                    f"group {gname!r} joint {i}: target {arr[i]!r} outside [{group.low[i]!r}, {group.high[i]!r}] rad"
+                )
+            out[gname] = arr
+        return out
+
+    def _validate_input(self, event: HumanInput):
+        """Check one input and return the closure that applies it (nothing changes until all are valid)."""
+        if isinstance(event, Grab):
+            if event.body not in self.index.body_radius:
+                raise InvalidInputError(f"cannot grab {event.body!r}; grabbable bodies: {sorted(self.index.grabbable)}")
+            point, target = _finite3(event.point, "grab point"), _finite3(event.target, "grab target")
+            _within_workspace(target)
+            bid = self.model.body(event.body).id
+            reach = self.index.body_radius[event.body] + 0.05
+            if np.linalg.norm(point - self.data.xpos[bid]) > reach:
+                raise InvalidInputError(
+                    f"grab point {point.tolist()} is not on {event.body!r} (more than {reach:.3f} m from it)"
+                )
+            groups = self.index.teach_groups.get(event.body, ())
+            acts, qadr = self.index.joints_of(groups)
+            return lambda: self.hand.start(event.body, point, target, groups, acts, qadr)
+        if isinstance(event, Drag):
+            target = _finite3(event.target, "drag target")
+            _within_workspace(target)
+            if self.hand.grab is None:
+                raise InvalidInputError("drag without a grab: send Grab(body, point, target) first")
+            return lambda: self.hand.move(target)
+        if isinstance(event, Release):
+            return self.hand.stop
+        if isinstance(event, ShowCard):
+            if event.colour not in CARD_COLOURS:
+                raise InvalidInputError(f"no {event.colour!r} card; cards: {list(CARD_COLOURS)}")
+            return lambda: setattr(self.person, "card_shown", True)
+        if isinstance(event, HideCard):
+            return lambda: setattr(self.person, "card_shown", False)
+        if isinstance(event, Press):
+            buttons = BUTTONS[self.scenario.robot]
+            if event.button not in buttons:
+                raise InvalidInputError(
+                    f"no button {event.button!r} on {self.scenario.robot}; buttons: {list(buttons)}"
+                )
+            until = self.data.time + self.config.button_hold
+            return lambda: self.person.button_until.__setitem__(event.button, until)
+        if isinstance(event, Presence):
+            if not isinstance(event.present, bool):
+                raise InvalidInputError(f"presence must be true or false, got {event.present!r}")
+            return lambda: setattr(self.person, "present", event.present)
+        raise InvalidInputError(
+            f"unknown input {event!r}; inputs: Grab, Drag, Release, ShowCard, HideCard, Press, Presence"
+        )
+
+    def _place_person(self) -> None:
+        """The avatar stands across the table when present; its hand is on what it holds; the card
+        is held up in front of the reward camera."""
+        d, spec, idx = self.data, self.scenario, self.index
+        if self.person.present:
+            ax, ay = spec.avatar_xy
+            d.mocap_pos[idx.avatar] = (ax, ay, 0.0)
+            held = self.hand.grab_point()
+            d.mocap_pos[idx.avatar_hand] = held if held is not None else (ax - 0.3, ay - 0.25, 1.0)
+        else:
+            d.mocap_pos[idx.avatar] = PARKED
+            d.mocap_pos[idx.avatar_hand] = PARKED
+        if self.person.card_shown:
+            cam = self._card_cam
+            R = d.cam_xmat[cam].reshape(3, 3)
+            d.mocap_pos[idx.card] = d.cam_xpos[cam] - R[:, 2] * self.config.card_distance
+            mujoco.mju_mat2Quat(d.mocap_quat[idx.card], d.cam_xmat[cam])
+        else:
+            d.mocap_pos[idx.card] = PARKED
+
+    # -- senses ---------------------------------------------------------------------------------------
+    def _observe(self) -> Observation:
+        d, idx, c = self.data, self.index, self.config
+        if c.render_cameras and idx.cameras and d.time >= self._next_render - 1e-9:
+            self._images = self.rig.render(d)
+            self._image_time = d.time
+            self._next_render = d.time + 1.0 / c.camera_rate_hz
+        sd = d.sensordata
+        ir = {}
+        for name, adr in idx.ir_sensors.items():
+            r = float(sd[adr])
+            ir[name] = r if 0.0 <= r <= IR_RANGE else -1.0
+        return Observation(
+            time=float(d.time),
+            joint_pos={g.name: d.qpos[g.qpos] for g in idx.groups.values()},
+            joint_vel={g.name: d.qvel[g.qvel] for g in idx.groups.values()},
+            fingertip_force={
+                n: np.concatenate((sd[f : f + 3], sd[t : t + 3])) for n, (f, t) in idx.fingertip_sensors.items()
+            },
+            ir_range=ir,
+            ir_reflectance={n: (0 if r < 0 else round(255 * (1.0 - r / IR_RANGE))) for n, r in ir.items()},
+            finger_force={n: float(sd[adr]) for n, adr in idx.touch_sensors.items()},
+            buttons={b: d.time < self.person.button_until.get(b, -1.0) for b in BUTTONS[self.scenario.robot]},
+            held=self.hand.grab.groups if self.hand.grab is not None else (),
+            images=self._images,
+            image_time=self._image_time,
+        )
+
+    def ground_truth(self) -> GroundTruth:
+        d, idx = self.data, self.index
+        return GroundTruth(
+            time=float(d.time),
+            object_pos={n: d.qpos[a : a + 3].copy() for n, a in idx.free_qpos.items()},
+            object_quat={n: d.qpos[a + 3 : a + 7].copy() for n, a in idx.free_qpos.items()},
+            person_present=self.person.present,
+            card_shown=self.person.card_shown,
+            grabbed=self.hand.grab.body if self.hand.grab is not None else None,
+            site_pos={n: d.site_xpos[s].copy() for n, s in idx.grasp_sites.items()},
+        )
+
+    # -- for viewers and logs -------------------------------------------------------------------------
+    def poses(self) -> list[Pose]:
+        d, idx = self.data, self.index
+        return [
+            Pose(name, d.xpos[b].copy(), d.xquat[b].copy())
+            for name, b in zip(idx.body_names, idx.bodies_with_geoms, strict=True)
+        ]
+
+    def geometry(self) -> list[GeomSpec]:
+        return self._geometry
+
+    # -- checkpoints ----------------------------------------------------------------------------------
+    def get_state(self) -> WorldState:
+        m, d = self.model, self.data
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        physics = np.empty(mujoco.mj_stateSize(m, spec))
+        mujoco.mj_getState(m, d, physics, spec)
+        g = self.hand.grab
+        grab = (
+            None
+            if g is None
+            else {
+                "body": g.body,
+                "localpos": g.localpos.tolist(),
+                "target": g.target.tolist(),
+                "localmass": g.localmass,
+                "groups": list(g.groups),
+            }
+        )
+        return WorldState(
+            scenario=self.scenario.name,
+            physics=physics,
+            grab=grab,
+            card_shown=self.person.card_shown,
+            present=self.person.present,
+            button_until=dict(self.person.button_until),
+            next_render=self._next_render,
+        )
+
+    def set_state(self, state: WorldState) -> None:
+        if state.version != STATE_VERSION:
+            raise InvalidInputError(f"world state version {state.version} not supported (this is {STATE_VERSION})")
+        if self.scenario is None or self.scenario.name != state.scenario:
+            self._build(get_scenario(state.scenario))
+            self._images, self._image_time = {}, None
+        m, d = self.model, self.data
+        self.hand.stop()
+        mujoco.mj_setState(m, d, state.physics, mujoco.mjtState.mjSTATE_INTEGRATION)
+        self.person = _Person(state.present, state.card_shown, dict(state.button_until))
+        self._next_render = state.next_render
+        if state.grab is not None:
+            g = state.grab
+            groups = tuple(g["groups"])
+            acts, qadr = self.index.joints_of(groups)
+            self.hand.restore(
+                g["body"], np.array(g["localpos"]), np.array(g["target"]), g["localmass"], groups, acts, qadr
+            )
+        mujoco.mj_forward(m, d)
+
+
+def _finite3(value, what: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{what} must be three numbers [m], got {value!r}") from None
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"{what} must be three finite numbers [m], got {value!r}")
+    return arr
+
+
+def _within_workspace(target: np.ndarray) -> None:
+    if np.linalg.norm(target) > WORKSPACE_RADIUS:
+        raise InvalidInputError(
+            f"target {target.tolist()} is {np.linalg.norm(target):.2f} m from the robot; at most {WORKSPACE_RADIUS} m"
+        )
+
+
+def _geometry(m: mujoco.MjModel, idx: ModelIndex) -> list[GeomSpec]:
+    sizes = {"plane": 3, "sphere": 1, "capsule": 2, "ellipsoid": 3, "cylinder": 2, "box": 3}
+    kinds = {int(getattr(mujoco.mjtGeom, f"mjGEOM_{k.upper()}")): k for k in GEOM_KINDS}
+    out = []
+    for b, body in zip(idx.bodies_with_geoms, idx.body_names, strict=True):
+        for g in range(m.body_geomadr[b], m.body_geomadr[b] + m.body_geomnum[b]):
+            kind = kinds.get(int(m.geom_type[g]))
+            if kind is None:
+                continue
+            mat = m.geom_matid[g]
+            rgba = m.mat_rgba[mat] if mat >= 0 else m.geom_rgba[g]
+            out.append(
+                GeomSpec(
+                    body=body,
+                    kind=kind,
+                    size=tuple(float(s) for s in m.geom_size[g][: sizes[kind]]),
+                    pos=tuple(float(v) for v in m.geom_pos[g]),
+                    quat=tuple(float(v) for v in m.geom_quat[g]),
+                    rgba=tuple(float(v) for v in rgba),
+                    name=m.geom(g).name,
+                )
+            )
+    return out

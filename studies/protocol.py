@@ -1,0 +1,505 @@
+"""Study protocols: versioned TOML files, strictly validated into frozen dataclasses, and their registry.
+
+Schema, `format_version = 1` (reference with a full example: docs/protocols.md). `*` marks optional keys.
+
+    format_version = 1              # integer; the file format (FORMAT_VERSIONS)
+    name = "demo"                   # [a-z0-9][a-z0-9_-]*, must equal the file stem
+    version = "1.0"                 # string, the researcher's version of this protocol
+    description* = ""  notes* = ""  # notes: readings of ambiguous seeds, kept beside the numbers
+    robot = "katana"                # ROBOTS
+    scenario = "katana_pick_place"  # SCENARIOS, must belong to `robot`
+    seed = 0                        # integer >= 0; the CLI may override it
+    [learner]       kind (LEARNER_KINDS), carry_across_participants (bool), config* (free table)
+    [participants]  kind (PARTICIPANT_KINDS), training, test (int >= 0, sum >= 1), groups* (unique
+                    strings), counterbalance* (COUNTERBALANCE, default "none"), counterbalance_phases*
+                    (bool, default false), [[participants.profiles]] name, weight > 0 (required for
+                    simulated participants, forbidden for real ones)
+    [consent]       version (string), text (string)
+    [instructions]  text (string)
+    [[phases]]      name (unique), role (PHASE_ROLES), episodes (>= 1), exploration, person_present
+                    (bools), timeout_s (> 0, simulated seconds), notes*, params* (free table for the
+                    scenario), placement* (a table or an array of tables, one per object):
+                    object, distribution (DISTRIBUTIONS); uniform: x, y, yaw* as [low, high];
+                    fixed: x, y, yaw* as numbers; mixture: [[...components]] weight > 0 and
+                    distribution uniform|fixed with its x, y, yaw*. Positions in the world frame [m],
+                    yaw [rad], yaw defaults to 0.
+
+Unknown keys, wrong types, values out of range and unknown enum values raise `ProtocolError` naming the
+file, the key path and what is allowed. Free tables may hold anything TOML has except dates and times.
+The hash is a sha256 over `Protocol.to_dict()` dumped as sorted JSON: whitespace, comments and spelling
+(`60` or `60.0`, omitted defaults) leave it alone; any change of value changes it.
+"""
+
+from __future__ import annotations
+
+import copy
+import datetime as dt
+import hashlib
+import json
+import math
+import re
+import tomllib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any, NoReturn
+
+from studies.errors import ProtocolError
+
+FORMAT_VERSIONS = (1,)
+ROBOTS = ("dexter", "katana")
+SCENARIOS: dict[str, str] = {  # scenario -> robot it runs on
+    "dexter_table": "dexter",
+    "dexter_gestures": "dexter",
+    "katana_pick_place": "katana",
+}
+LEARNER_KINDS = ("scripted", "control_basis", "prospective", "cognitive_map")
+PARTICIPANT_KINDS = ("simulated", "real")
+PARTICIPANT_ROLES = ("training", "test")
+PHASE_ROLES = ("training", "test", "all")
+COUNTERBALANCE = ("latin_square", "random", "none")
+DISTRIBUTIONS = ("uniform", "fixed", "mixture")
+PROTOCOLS_DIR = Path(__file__).parent / "protocols"
+NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*")
+
+
+@dataclass(frozen=True)
+class LearnerSpec:
+    """Which learner runs, whether its state carries across participants, and its free-form config."""
+
+    kind: str
+    carry_across_participants: bool
+    config: Mapping[str, Any] = field(default_factory=dict)  # read-only by convention
+
+
+@dataclass(frozen=True)
+class ProfileWeight:
+    """A simulated-participant profile and its relative weight in the draw."""
+
+    name: str
+    weight: float
+
+
+@dataclass(frozen=True)
+class ParticipantPlan:
+    """How many participants of each role, their conditions and how conditions are assigned."""
+
+    kind: str
+    training: int
+    test: int
+    groups: tuple[str, ...] = ()
+    counterbalance: str = "none"
+    counterbalance_phases: bool = False
+    profiles: tuple[ProfileWeight, ...] = ()
+
+    @property
+    def count(self) -> int:
+        return self.training + self.test
+
+
+@dataclass(frozen=True)
+class Consent:
+    version: str
+    text: str
+
+    @property
+    def text_hash(self) -> str:
+        """sha256 of the consent text as shown, for the consent record."""
+        return hashlib.sha256(self.text.encode("utf-8")).hexdigest()
+
+
+@dataclass(frozen=True)
+class PlacementComponent:
+    """A uniform box or a fixed pose; each axis is (low, high), with low == high for a fixed value."""
+
+    distribution: str  # "uniform" | "fixed"
+    x: tuple[float, float]  # [m]
+    y: tuple[float, float]  # [m]
+    yaw: tuple[float, float] = (0.0, 0.0)  # [rad]
+    weight: float = 1.0
+
+    def to_dict(self) -> dict[str, Any]:
+        if self.distribution == "fixed":
+            return {"distribution": "fixed", "x": self.x[0], "y": self.y[0], "yaw": self.yaw[0]}
+        return {"distribution": "uniform", "x": list(self.x), "y": list(self.y), "yaw": list(self.yaw)}
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where one object is put at the start of each episode; a single component unless a mixture."""
+
+    object: str
+    distribution: str
+    components: tuple[PlacementComponent, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        if self.distribution == "mixture":
+            comps = [{"weight": c.weight, **c.to_dict()} for c in self.components]
+            return {"object": self.object, "distribution": "mixture", "components": comps}
+        return {"object": self.object, **self.components[0].to_dict()}
+
+
+@dataclass(frozen=True)
+class Phase:
+    name: str
+    role: str  # PHASE_ROLES: which participants take this phase
+    episodes: int
+    exploration: bool
+    person_present: bool
+    timeout_s: float  # per episode, simulated seconds
+    placements: tuple[Placement, ...] = ()
+    params: Mapping[str, Any] = field(default_factory=dict)  # free-form, for the scenario
+    notes: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "role": self.role,
+            "episodes": self.episodes,
+            "exploration": self.exploration,
+            "person_present": self.person_present,
+            "timeout_s": self.timeout_s,
+            "notes": self.notes,
+            "params": copy.deepcopy(dict(self.params)),
+            "placement": [p.to_dict() for p in self.placements],
+        }
+
+
+@dataclass(frozen=True)
+class Protocol:
+    format_version: int
+    name: str
+    version: str
+    description: str
+    robot: str
+    scenario: str
+    seed: int
+    learner: LearnerSpec
+    participants: ParticipantPlan
+    consent: Consent
+    instructions: str
+    phases: tuple[Phase, ...]
+    notes: str = ""
+    source: Path | None = field(default=None, compare=False)
+
+    @cached_property
+    def hash(self) -> str:
+        return protocol_hash(self)
+
+    def phases_for(self, role: str) -> tuple[Phase, ...]:
+        """The phases a participant of `role` ("training" or "test") takes, in file order."""
+        return tuple(p for p in self.phases if p.role in (role, "all"))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The canonical content, shaped like the TOML file with every default filled in."""
+        plan = self.participants
+        return {
+            "format_version": self.format_version,
+            "name": self.name,
+            "version": self.version,
+            "description": self.description,
+            "notes": self.notes,
+            "robot": self.robot,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "learner": {
+                "kind": self.learner.kind,
+                "carry_across_participants": self.learner.carry_across_participants,
+                "config": copy.deepcopy(dict(self.learner.config)),
+            },
+            "participants": {
+                "kind": plan.kind,
+                "training": plan.training,
+                "test": plan.test,
+                "groups": list(plan.groups),
+                "counterbalance": plan.counterbalance,
+                "counterbalance_phases": plan.counterbalance_phases,
+                "profiles": [{"name": p.name, "weight": p.weight} for p in plan.profiles],
+            },
+            "consent": {"version": self.consent.version, "text": self.consent.text},
+            "instructions": {"text": self.instructions},
+            "phases": [p.to_dict() for p in self.phases],
+        }
+
+
+def protocol_hash(protocol: Protocol) -> str:
+    """sha256 (hex) of the protocol's canonical content."""
+    text = json.dumps(protocol.to_dict(), sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def load_protocol(path: str | Path) -> Protocol:
+    """Read, parse and validate one protocol file; its `name` must equal the file stem."""
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            data = tomllib.load(f)
+    except OSError as e:
+        raise ProtocolError(path, "<file>", f"cannot read: {e.strerror}", "an existing .toml file") from e
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ProtocolError(path, "<syntax>", f"invalid TOML: {e}", "UTF-8 text in TOML 1.0 syntax") from e
+    protocol = parse_protocol(data, path)
+    if protocol.name != path.stem:
+        raise ProtocolError(path, "name", f"{protocol.name!r} differs from the file stem", [repr(path.stem)])
+    return protocol
+
+
+def list_protocols(directory: str | Path | None = None) -> dict[str, Path]:
+    """Protocol name -> file, for every `*.toml` in `directory` (default: studies/protocols/), sorted."""
+    folder = Path(directory) if directory is not None else PROTOCOLS_DIR
+    return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+
+
+def load_named(name: str, directory: str | Path | None = None) -> Protocol:
+    """Load a protocol of the registry by name."""
+    available = list_protocols(directory)
+    if name not in available:
+        folder = Path(directory) if directory is not None else PROTOCOLS_DIR
+        raise ProtocolError(folder, "name", f"no protocol named {name!r}", sorted(available) or ["(none)"])
+    return load_protocol(available[name])
+
+
+# --- validation -------------------------------------------------------------------------------------
+
+_REQUIRED: Any = object()
+_TYPE_NAMES = {bool: "boolean", int: "integer", float: "float", str: "string", dict: "table", list: "array"}
+_FREE_ALLOWED = "strings, numbers, booleans, arrays and tables (no dates or times)"
+
+
+def _type_name(value: Any) -> str:
+    return _TYPE_NAMES.get(type(value), "date/time" if isinstance(value, dt.date | dt.time) else "value")
+
+
+class _Table:
+    """One TOML table under validation: knows its key path, rejects unknown keys, reads typed values."""
+
+    def __init__(self, file: str | Path, path: str, value: Any, keys: Iterable[str]) -> None:
+        self.file, self.path, self.keys = file, path, tuple(keys)
+        if not isinstance(value, dict):
+            self.fail("", f"expected a table, got {_type_name(value)}", "a table")
+        self.data: dict[str, Any] = value
+        for key in value:
+            if key not in self.keys:
+                self.fail(key, "unknown key", sorted(self.keys))
+
+    def key(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path and key else (self.path or key or "<root>")
+
+    def fail(self, key: str, problem: str, allowed: str | Iterable[str]) -> NoReturn:
+        raise ProtocolError(self.file, self.key(key), problem, allowed)
+
+    def _get(self, key: str, types: tuple[type, ...], allowed: str, default: Any) -> Any:
+        if key not in self.data:
+            if default is _REQUIRED:
+                self.fail(key, "missing required key", allowed)
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) and bool not in types or not isinstance(value, types):
+            self.fail(key, f"expected {allowed}, got {_type_name(value)} {value!r}", allowed)
+        return value
+
+    def string(self, key: str, default: Any = _REQUIRED, choices: Iterable[str] | None = None) -> str:
+        value = self._get(key, (str,), "a string", default)
+        if choices is not None and value not in choices:
+            self.fail(key, f"unknown value {value!r}", list(choices))
+        return value
+
+    def name(self, key: str) -> str:
+        value = self.string(key)
+        if not value.strip():
+            self.fail(key, "must not be empty", "a non-empty string")
+        return value
+
+    def integer(self, key: str, minimum: int, default: Any = _REQUIRED) -> int:
+        value = self._get(key, (int,), f"an integer >= {minimum}", default)
+        if value < minimum:
+            self.fail(key, f"must be >= {minimum}, got {value}", f"an integer >= {minimum}")
+        return value
+
+    def number(self, key: str, default: Any = _REQUIRED, positive: bool = False) -> float:
+        allowed = "a finite number > 0" if positive else "a finite number"
+        value = float(self._get(key, (int, float), allowed, default))
+        if not math.isfinite(value) or (positive and value <= 0):
+            self.fail(key, f"got {value}, expected {allowed}", allowed)
+        return value
+
+    def boolean(self, key: str, default: Any = _REQUIRED) -> bool:
+        return self._get(key, (bool,), "true or false", default)
+
+    def table(self, key: str, keys: Iterable[str], default: Any = _REQUIRED) -> _Table:
+        return _Table(self.file, self.key(key), self._get(key, (dict,), "a table", default), keys)
+
+    def tables(self, key: str, keys: Iterable[str], default: Any = _REQUIRED) -> list[_Table]:
+        """An array of tables; a single table is accepted as an array of one."""
+        value = self._get(key, (list, dict), "an array of tables", default)
+        if isinstance(value, dict):
+            return [_Table(self.file, self.key(key), value, keys)]
+        return [_Table(self.file, f"{self.key(key)}[{i}]", v, keys) for i, v in enumerate(value)]
+
+    def free(self, key: str) -> dict[str, Any]:
+        value = self._get(key, (dict,), "a table", {})
+        _check_free(self, key, value)
+        return value
+
+
+def _check_free(table: _Table, key: str, value: Any) -> None:
+    if isinstance(value, dt.date | dt.time):
+        table.fail(key, "dates and times are not allowed here", _FREE_ALLOWED)
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for k, v in items:
+        _check_free(table, f"{key}.{k}" if isinstance(k, str) else f"{key}[{k}]", v)
+
+
+def _axis(t: _Table, key: str, distribution: str, required: bool) -> tuple[float, float]:
+    default = _REQUIRED if required else (0.0 if distribution == "fixed" else [0.0, 0.0])
+    if distribution == "fixed":
+        v = t.number(key, default)
+        return (v, v)
+    allowed = "[low, high]: two finite numbers with low <= high"
+    value = t._get(key, (list,), allowed, default)
+    if len(value) != 2 or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+        t.fail(key, f"expected {allowed}, got {value!r}", allowed)
+    low, high = float(value[0]), float(value[1])
+    if not (math.isfinite(low) and math.isfinite(high) and low <= high):
+        t.fail(key, f"low > high or not finite: {value!r}", allowed)
+    return (low, high)
+
+
+def _component(t: _Table, distribution: str, weight: float = 1.0) -> PlacementComponent:
+    x, y = _axis(t, "x", distribution, True), _axis(t, "y", distribution, True)
+    return PlacementComponent(distribution, x, y, _axis(t, "yaw", distribution, False), weight)
+
+
+def _placement(t: _Table) -> Placement:
+    obj, distribution = t.name("object"), t.string("distribution", choices=DISTRIBUTIONS)
+    if distribution != "mixture":
+        _Table(t.file, t.path, t.data, ("object", "distribution", "x", "y", "yaw"))
+        return Placement(obj, distribution, (_component(t, distribution),))
+    _Table(t.file, t.path, t.data, ("object", "distribution", "components"))
+    comps = []
+    for c in t.tables("components", ("weight", "distribution", "x", "y", "yaw")):
+        kind = c.string("distribution", choices=("uniform", "fixed"))
+        comps.append(_component(c, kind, c.number("weight", positive=True)))
+    if not comps:
+        t.fail("components", "a mixture needs at least one component", "one or more component tables")
+    return Placement(obj, distribution, tuple(comps))
+
+
+def _phase(t: _Table) -> Phase:
+    placements = tuple(
+        _placement(p)
+        for p in t.tables("placement", ("object", "distribution", "x", "y", "yaw", "components"), [])
+    )
+    objects = [p.object for p in placements]
+    if len(set(objects)) != len(objects):
+        t.fail("placement", f"an object is placed twice: {objects}", "each object at most once per phase")
+    return Phase(
+        name=t.name("name"),
+        role=t.string("role", choices=PHASE_ROLES),
+        episodes=t.integer("episodes", 1),
+        exploration=t.boolean("exploration"),
+        person_present=t.boolean("person_present"),
+        timeout_s=t.number("timeout_s", positive=True),
+        placements=placements,
+        params=t.free("params"),
+        notes=t.string("notes", ""),
+    )
+
+
+def _unique(t: _Table, key: str, values: list[Any]) -> tuple[str, ...]:
+    for i, v in enumerate(values):
+        if not isinstance(v, str) or not v.strip():
+            t.fail(f"{key}[{i}]", f"expected a non-empty string, got {v!r}", "non-empty strings")
+    if len(set(values)) != len(values):
+        t.fail(key, f"duplicate entries in {values}", "unique names")
+    return tuple(values)
+
+
+def _participants(t: _Table) -> ParticipantPlan:
+    kind = t.string("kind", choices=PARTICIPANT_KINDS)
+    training, test = t.integer("training", 0), t.integer("test", 0)
+    if training + test < 1:
+        t.fail("test", "there must be at least one participant", "training + test >= 1")
+    profiles = tuple(
+        ProfileWeight(p.name("name"), p.number("weight", positive=True))
+        for p in t.tables("profiles", ("name", "weight"), [])
+    )
+    if kind == "simulated" and not profiles:
+        t.fail("profiles", "simulated participants need at least one profile", "[[participants.profiles]]")
+    if kind == "real" and profiles:
+        t.fail("profiles", "profiles are only for simulated participants", "no profiles when kind = 'real'")
+    _unique(t, "profiles", [p.name for p in profiles])
+    return ParticipantPlan(
+        kind=kind,
+        training=training,
+        test=test,
+        groups=_unique(t, "groups", t._get("groups", (list,), "an array of strings", [])),
+        counterbalance=t.string("counterbalance", "none", COUNTERBALANCE),
+        counterbalance_phases=t.boolean("counterbalance_phases", False),
+        profiles=profiles,
+    )
+
+
+# fmt: off
+_ROOT_KEYS = ("format_version", "name", "version", "description", "notes", "robot", "scenario", "seed",
+              "learner", "participants", "consent", "instructions", "phases")
+_PHASE_KEYS = ("name", "role", "episodes", "exploration", "person_present", "timeout_s", "placement",
+               "params", "notes")
+# fmt: on
+_PLAN_KEYS = ("kind", "training", "test", "groups", "counterbalance", "counterbalance_phases", "profiles")
+
+
+def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Protocol:
+    """Validate parsed TOML (or `Protocol.to_dict()` output) into a `Protocol`; `file` is for messages."""
+    data = dict(data)
+    root = _Table(file, "", {k: v for k, v in data.items() if k == "format_version"}, _ROOT_KEYS)
+    fmt = root.integer("format_version", 1)
+    if fmt not in FORMAT_VERSIONS:
+        root.fail("format_version", f"unsupported format version {fmt}", [str(v) for v in FORMAT_VERSIONS])
+    root = _Table(file, "", data, _ROOT_KEYS)
+    name = root.string("name")
+    if not NAME_PATTERN.fullmatch(name):
+        root.fail("name", f"invalid name {name!r}", "lower-case letters, digits, '_' and '-'")
+    robot = root.string("robot", choices=ROBOTS)
+    scenario = root.string("scenario", choices=SCENARIOS)
+    if SCENARIOS[scenario] != robot:
+        root.fail(
+            "scenario",
+            f"{scenario!r} runs on robot {SCENARIOS[scenario]!r}, not {robot!r}",
+            [s for s, r in SCENARIOS.items() if r == robot],
+        )
+    learner = root.table("learner", ("kind", "carry_across_participants", "config"))
+    participants = _participants(root.table("participants", _PLAN_KEYS))
+    consent = root.table("consent", ("version", "text"))
+    phases = tuple(_phase(p) for p in root.tables("phases", _PHASE_KEYS))
+    if not phases:
+        root.fail("phases", "a protocol needs at least one phase", "one or more [[phases]] tables")
+    _unique(root, "phases", [p.name for p in phases])
+    for role, count in (("training", participants.training), ("test", participants.test)):
+        if count and not any(p.role in (role, "all") for p in phases):
+            root.fail(
+                "phases",
+                f"{count} {role} participant(s) but no phase for them",
+                f"a phase with role = '{role}' or 'all'",
+            )
+    return Protocol(
+        format_version=fmt,
+        name=name,
+        version=root.name("version"),
+        description=root.string("description", ""),
+        robot=robot,
+        scenario=scenario,
+        seed=root.integer("seed", 0),
+        learner=LearnerSpec(
+            learner.string("kind", choices=LEARNER_KINDS),
+            learner.boolean("carry_across_participants"),
+            learner.free("config"),
+        ),
+        participants=participants,
+        consent=Consent(consent.name("version"), consent.name("text")),
+        instructions=root.table("instructions", ("text",)).name("text"),
+        phases=phases,
+        notes=root.string("notes", ""),
+        source=Path(file) if isinstance(file, Path) else None,
+    )

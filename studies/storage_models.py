@@ -1,0 +1,153 @@
+"""ORM models of the study database, schema version `SCHEMA_VERSION`; every child row cascades on delete."""
+
+from __future__ import annotations
+
+import datetime as dt
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    BigInteger,
+    Boolean,
+    DateTime,
+    Dialect,
+    Float,
+    ForeignKey,
+    String,
+    Text,
+    TypeDecorator,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+SCHEMA_VERSION = 1
+PARTICIPANT_ROLES = ("training", "test")
+PARTICIPANT_STATUSES = ("enrolled", "consented", "active", "completed", "withdrawn")
+SESSION_STATUSES = ("created", "running", "paused", "completed", "aborted", "recovered")
+SESSION_TRANSITIONS: dict[str, tuple[str, ...]] = {  # status -> statuses it may move to
+    "created": ("running", "aborted", "recovered"),
+    "running": ("paused", "completed", "aborted", "recovered"),
+    "paused": ("running", "completed", "aborted", "recovered"),
+    "completed": (),
+    "aborted": (),
+    "recovered": (),
+}
+
+
+def utc_now() -> dt.datetime:
+    return dt.datetime.now(dt.UTC)
+
+
+class UTCDateTime(TypeDecorator[dt.datetime]):
+    """An aware UTC datetime on every backend (SQLite stores naive UTC text, PostgreSQL timestamptz)."""
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value: dt.datetime | None, dialect: Dialect) -> dt.datetime | None:
+        if value is None:
+            return None
+        if value.tzinfo is None:
+            raise ValueError(f"naive datetime {value!r}: pass a timezone-aware one (e.g. UTC)")
+        value = value.astimezone(dt.UTC)
+        return value.replace(tzinfo=None) if dialect.name == "sqlite" else value
+
+    def process_result_value(self, value: dt.datetime | None, dialect: Dialect) -> dt.datetime | None:
+        if value is None:
+            return None
+        return value.replace(tzinfo=dt.UTC) if value.tzinfo is None else value.astimezone(dt.UTC)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class SchemaInfo(Base):
+    __tablename__ = "schema_info"
+
+    id: Mapped[int] = mapped_column(primary_key=True)  # always 1: a single row
+    version: Mapped[int]
+
+
+class Study(Base):
+    __tablename__ = "studies"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(200))
+    protocol_name: Mapped[str] = mapped_column(String(200))
+    protocol_hash: Mapped[str] = mapped_column(String(64))
+    protocol_version: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)
+
+
+class Participant(Base):
+    __tablename__ = "participants"
+    __table_args__ = (UniqueConstraint("study_id", "code"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
+    prolific_pid: Mapped[str | None] = mapped_column(String(128))
+    study_id_ext: Mapped[str | None] = mapped_column(String(128))
+    session_id_ext: Mapped[str | None] = mapped_column(String(128))
+    code: Mapped[str] = mapped_column(String(16))  # P01, P02, ... within the study
+    role: Mapped[str] = mapped_column(String(16))  # PARTICIPANT_ROLES
+    group: Mapped[str | None] = mapped_column("group_name", String(64))  # "group" is an SQL keyword
+    profile: Mapped[str | None] = mapped_column(String(64))  # simulated profile; None for real people
+    status: Mapped[str] = mapped_column(String(16), default="enrolled")  # PARTICIPANT_STATUSES
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)
+
+
+class ConsentRecord(Base):
+    __tablename__ = "consent_records"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id", ondelete="CASCADE"), index=True)
+    consent_version: Mapped[str] = mapped_column(String(64))
+    text_hash: Mapped[str] = mapped_column(String(64))  # sha256 hex of the text shown
+    accepted_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)
+
+
+class StudySession(Base):
+    """One session of one participant (named so as not to clash with `sqlalchemy.orm.Session`)."""
+
+    __tablename__ = "sessions"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id", ondelete="CASCADE"), index=True)
+    status: Mapped[str] = mapped_column(String(16), default="created")  # SESSION_STATUSES
+    mcap_path: Mapped[str | None] = mapped_column(Text)
+    seed: Mapped[int] = mapped_column(BigInteger)
+    protocol_hash: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)
+    started_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    ended_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+
+
+class Episode(Base):
+    __tablename__ = "episodes"
+    __table_args__ = (UniqueConstraint("session_id", "episode_index"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    session_id: Mapped[int] = mapped_column(ForeignKey("sessions.id", ondelete="CASCADE"), index=True)
+    index: Mapped[int] = mapped_column("episode_index")  # within the session, from 0
+    phase: Mapped[str] = mapped_column(String(64))
+    started_at_sim: Mapped[float] = mapped_column(Float)  # simulated seconds
+    ended_at_sim: Mapped[float | None] = mapped_column(Float)
+    outcome: Mapped[str] = mapped_column(String(64))
+    reward: Mapped[float] = mapped_column(Float)
+    success: Mapped[bool | None] = mapped_column(Boolean)
+    data: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+
+
+class Assignment(Base):
+    """A logged assignment decision (group, profile, phase order, ...) with when it was made."""
+
+    __tablename__ = "assignments"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
+    participant_id: Mapped[int | None] = mapped_column(
+        ForeignKey("participants.id", ondelete="CASCADE"), index=True
+    )
+    decision: Mapped[dict[str, Any]] = mapped_column(JSON)
+    at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)

@@ -1,0 +1,138 @@
+"""The study database on a temporary SQLite file: round trips, pragmas, cascades, schema version."""
+
+from __future__ import annotations
+
+import datetime as dt
+
+import pytest
+from sqlalchemy import event, func, select, text
+
+from studies.errors import StorageError, StudiesError
+from studies.protocol import load_named
+from studies.storage import open_database
+from studies.storage_models import SCHEMA_VERSION, ConsentRecord, Episode, StudySession
+
+
+@pytest.fixture
+def db(tmp_path):
+    database = open_database(f"sqlite:///{tmp_path / 'sub' / 'dyad.db'}")
+    yield database
+    database.close()
+
+
+def _filled(db):
+    protocol = load_named("demo")
+    study = db.create_study("pilot", protocol.name, protocol.hash, protocol.version)
+    part = db.add_participant(study.id, "P01", "training", profile="naive", prolific_pid="abc")
+    db.record_consent(part.id, protocol.consent.version, protocol.consent.text_hash)
+    session = db.create_session(part.id, seed=7, protocol_hash=protocol.hash, mcap_path="runs/s1.mcap")
+    for i in range(2):
+        db.add_episode(session.id, i, "train", 10.0 * i, 10.0 * i + 5, "success", 1.0, True, {"steps": i})
+    return study, part, session
+
+
+def _count(db, model):
+    with db.engine.connect() as conn:
+        return conn.scalar(select(func.count()).select_from(model))
+
+
+def test_round_trip_study_participant_consent_session_episodes(db):
+    study, part, session = _filled(db)
+    assert db.get_study(study.id).protocol_name == "demo"
+    stored = db.get_participant(part.id)
+    assert (stored.code, stored.role, stored.profile, stored.status) == (
+        "P01",
+        "training",
+        "naive",
+        "consented",
+    )
+    [consent] = db.consents_of(part.id)
+    assert consent.consent_version == "1" and len(consent.text_hash) == 64
+    assert consent.accepted_at.tzinfo is not None
+    [listed] = db.list_sessions(study.id)
+    assert (listed.id, listed.status, listed.seed, listed.mcap_path) == (
+        session.id,
+        "created",
+        7,
+        "runs/s1.mcap",
+    )
+    episodes = db.episodes_of(session.id)
+    assert [(e.index, e.phase, e.ended_at_sim, e.success, e.data) for e in episodes] == [
+        (0, "train", 5.0, True, {"steps": 0}),
+        (1, "train", 15.0, True, {"steps": 1}),
+    ]
+    db.log_assignment(study.id, {"group": None, "code": "P01"}, part.id)
+    assert db.assignments_of(study.id)[0].decision == {"group": None, "code": "P01"}
+
+
+def test_session_status_transitions_are_checked_and_stamped(db):
+    _, _, session = _filled(db)
+    running = db.update_session_status(session.id, "running")
+    assert running.started_at is not None and running.ended_at is None
+    done = db.update_session_status(session.id, "completed")
+    assert done.ended_at >= done.started_at and done.ended_at.tzinfo == dt.UTC
+    with pytest.raises(StorageError, match="cannot go from 'completed' to 'running'"):
+        db.update_session_status(session.id, "running")
+    with pytest.raises(StorageError, match="recovered"):
+        db.update_session_status(session.id, "crashed")
+
+
+def test_bad_references_and_duplicates_are_storage_errors(db):
+    study, part, session = _filled(db)
+    with pytest.raises(StorageError, match="no participants row"):
+        db.create_session(999, seed=0, protocol_hash="x")
+    with pytest.raises(StorageError, match="constraint"):
+        db.add_participant(study.id, "P01", "test")
+    with pytest.raises(StorageError, match="training, test"):
+        db.add_participant(study.id, "P02", "observer")
+    with pytest.raises(StorageError, match="constraint"):
+        db.add_episode(session.id, 0, "train", 0.0, 1.0, "timeout", 0.0)
+
+
+def test_sqlite_runs_in_wal_with_foreign_keys(db):
+    with db.engine.connect() as conn:
+        assert conn.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
+        assert conn.exec_driver_sql("PRAGMA foreign_keys").scalar() == 1
+        assert conn.exec_driver_sql("PRAGMA synchronous").scalar() == 1  # NORMAL
+
+
+def test_consent_is_written_with_synchronous_full(db):
+    study, part, _ = _filled(db)
+    seen = []
+
+    def spy(conn, _cursor, statement, *_args):
+        if statement.startswith("INSERT INTO consent_records"):
+            seen.append(conn.connection.dbapi_connection.execute("PRAGMA synchronous").fetchone()[0])
+
+    event.listen(db.engine, "before_cursor_execute", spy)
+    db.record_consent(part.id, "2", "0" * 64)
+    event.remove(db.engine, "before_cursor_execute", spy)
+    assert seen == [2]  # FULL
+    with db.engine.connect() as conn:  # and the pooled connection is back to NORMAL
+        assert conn.exec_driver_sql("PRAGMA synchronous").scalar() == 1
+
+
+def test_deleting_a_participant_cascades_and_returns_mcap_paths(db):
+    study, part, session = _filled(db)
+    other = db.add_participant(study.id, "P02", "test")
+    db.create_session(other.id, seed=1, protocol_hash="h")
+    db.log_assignment(study.id, {"group": "A"}, part.id)
+    assert db.delete_participant(part.id) == ["runs/s1.mcap"]
+    assert [p.code for p in db.list_participants(study.id)] == ["P02"]
+    assert (_count(db, ConsentRecord), _count(db, Episode), _count(db, StudySession)) == (0, 0, 1)
+    assert db.assignments_of(study.id) == []
+    with pytest.raises(StorageError):
+        db.delete_participant(part.id)
+
+
+def test_schema_version_mismatch_raises(tmp_path):
+    url = f"sqlite:///{tmp_path / 'dyad.db'}"
+    with open_database(url) as db:
+        _filled(db)
+        with db.engine.begin() as conn:
+            conn.execute(text("UPDATE schema_info SET version = 99"))
+    with pytest.raises(StorageError, match=f"schema version 99, this code needs {SCHEMA_VERSION}") as info:
+        open_database(url)
+    assert isinstance(info.value, StudiesError)
+    with open_database(f"sqlite:///{tmp_path / 'new.db'}") as db, db.engine.connect() as conn:
+        assert conn.execute(text("SELECT version FROM schema_info")).scalar() == SCHEMA_VERSION  # new file
