@@ -129,9 +129,7 @@ def bench_steps(scenario: str, n_steps: int, rounds: int) -> dict[str, dict[str,
             per_round[k].append(_time_block(variants[k], n_steps))
     base = per_round["raw mj_step loop"]
     # The raw runs follow the worlds' physics exactly (same state, same ctrl): the comparison is fair.
-    drift = max(
-        float(np.abs(a.qpos - b.qpos).max()) for a, b in ((w_none.data, d_loop), (w_cmd.data, d_ctrl))
-    )
+    drift = max(float(np.abs(a.qpos - b.qpos).max()) for a, b in ((w_none.data, d_loop), (w_cmd.data, d_ctrl)))
     out: dict[str, dict[str, float]] = {"_drift": {"us": drift, "min_us": 0.0, "ratio": 0.0}}
     for k in names:
         ratios = [t / b for t, b in zip(per_round[k], base, strict=True)]
@@ -226,9 +224,7 @@ def bench_pieces(scenario: str, n: int, rounds: int) -> dict[str, float]:
     cmd = _commands(w, 1, np.random.default_rng(2))[0]
     out = {
         "World._observe()": _median_per_call(lambda i: w._observe(), n, rounds),
-        "World._validate_command(all groups)": _median_per_call(
-            lambda i: w._validate_command(cmd), n, rounds
-        ),
+        "World._validate_command(all groups)": _median_per_call(lambda i: w._validate_command(cmd), n, rounds),
         "World._place_person()": _median_per_call(lambda i: w._place_person(), n, rounds),
         "ctrl writes, all groups": _median_per_call(lambda i: _write_ctrl(w, cmd), n, rounds),
         "one mj_step(m, d)": _median_per_call(lambda i: mujoco.mj_step(m, d), n, rounds),
@@ -249,9 +245,7 @@ def main() -> None:
         f"MuJoCo {mujoco.__version__}, numpy {np.__version__}, Python {sys.version.split()[0]}, "
         f"{os.cpu_count()} CPUs, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, GL: {gl_renderer_string()}"
     )
-    print(
-        f"{n_steps} control steps per block, {rounds} interleaved rounds, {frames} frames per camera size\n"
-    )
+    print(f"{n_steps} control steps per block, {rounds} interleaved rounds, {frames} frames per camera size\n")
 
     print("1. World.step() cost per control step (5 physics steps of 2 ms), cameras off")
     step_results = {}

@@ -31,6 +31,19 @@ def _protocols(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run(args: argparse.Namespace) -> int:
+    from studies.errors import StudiesError
+    from studies.runner import run_protocol
+
+    try:
+        summary = run_protocol(args.protocol, args.seed, args.out, args.participants, progress=not args.quiet)
+    except StudiesError as exc:
+        print(f"dyad run: {exc}", file=sys.stderr)
+        return 2
+    print(f"{summary['protocol']}: {summary['participants']} participants; summary in {args.out}/summary.json")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dyad", description="Dyad Studio: people teach and help learning robots.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -40,6 +53,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="data/demo", help="folder for the pictures (default: data/demo)")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_demo)
+    p = sub.add_parser("run", help="run a protocol headless with simulated participants")
+    p.add_argument("protocol", help="a protocol name (see `dyad protocols`) or a .toml file")
+    p.add_argument("--seed", type=int, default=None, help="default: the protocol's seed")
+    p.add_argument("--out", required=True, help="folder for the MCAP files, dyad.db and summary.json")
+    p.add_argument("--participants", type=int, default=None, help="run only the first N participants")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)
     p = sub.add_parser("protocols", help="list the study protocols")
     p.set_defaults(func=_protocols)
     return parser

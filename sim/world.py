@@ -134,7 +134,10 @@ class World:
         """Apply a command (joint targets per group) and the person's inputs, advance one control step."""
         m, d = self.model, self.data
         targets = self._validate_command(command or {})
-        actions = [self._validate_input(event) for event in inputs]
+        actions, grabbing = [], self.hand.grab is not None
+        for event in inputs:  # validated in order: a Drag may follow a Grab of the same step
+            actions.append(self._validate_input(event, grabbing))
+            grabbing = (grabbing or isinstance(event, Grab)) and not isinstance(event, Release)
         for action in actions:
             action()
         held = self.hand.grab.groups if self.hand.grab is not None else ()
@@ -180,7 +183,12 @@ class World:
             out[gname] = arr
         return out
 
-    def _validate_input(self, event: HumanInput):
+    def check_input(self, event: HumanInput, grabbing: bool | None = None) -> None:
+        """Raise InvalidInputError if `step` would refuse this input; change nothing. `grabbing` says
+        whether a grab is in progress when the input comes (default: as now)."""
+        self._validate_input(event, self.hand.grab is not None if grabbing is None else grabbing)
+
+    def _validate_input(self, event: HumanInput, grabbing: bool):
         """Check one input and return the closure that applies it (nothing changes until all are valid)."""
         if isinstance(event, Grab):
             if event.body not in self.index.body_radius:
@@ -199,7 +207,7 @@ class World:
         if isinstance(event, Drag):
             target = _finite3(event.target, "drag target")
             _within_workspace(target)
-            if self.hand.grab is None:
+            if not grabbing:
                 raise InvalidInputError("drag without a grab: send Grab(body, point, target) first")
             return lambda: self.hand.move(target)
         if isinstance(event, Release):
@@ -289,9 +297,10 @@ class World:
     # -- for viewers and logs -------------------------------------------------------------------------
     def poses(self) -> list[Pose]:
         d, idx = self.data, self.index
-        return [
+        return [  # the world body is the root frame itself (identity), so it has no pose of its own
             Pose(name, d.xpos[b].copy(), d.xquat[b].copy())
             for name, b in zip(idx.body_names, idx.bodies_with_geoms, strict=True)
+            if b != 0
         ]
 
     def geometry(self) -> list[GeomSpec]:

@@ -388,8 +388,7 @@ def _placement(t: _Table) -> Placement:
 
 def _phase(t: _Table) -> Phase:
     placements = tuple(
-        _placement(p)
-        for p in t.tables("placement", ("object", "distribution", "x", "y", "yaw", "components"), [])
+        _placement(p) for p in t.tables("placement", ("object", "distribution", "x", "y", "yaw", "components"), [])
     )
     objects = [p.object for p in placements]
     if len(set(objects)) != len(objects):

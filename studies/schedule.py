@@ -163,9 +163,7 @@ def compile_schedule(protocol: Protocol, seed: int | None = None) -> Schedule:
     """Every participant's schedule; `seed` defaults to the protocol's. Deterministic in (protocol, seed)."""
     seed = protocol.seed if seed is None else seed
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ProtocolError(
-            protocol.source or protocol.name, "seed", f"invalid seed {seed!r}", "an integer >= 0"
-        )
+        raise ProtocolError(protocol.source or protocol.name, "seed", f"invalid seed {seed!r}", "an integer >= 0")
     plan = protocol.participants
     roles = ["training"] * plan.training + ["test"] * plan.test
     participants = []
@@ -191,7 +189,5 @@ def compile_schedule(protocol: Protocol, seed: int | None = None) -> Schedule:
             phases = [phases[j] for j in rng.permutation(len(phases))]
         reset = i == 0 or not protocol.learner.carry_across_participants
         episodes = tuple(_episodes(protocol, phases, seed, i))
-        participants.append(
-            ParticipantSchedule(i, participant_code(i), role, group, profile, reset, episodes)
-        )
+        participants.append(ParticipantSchedule(i, participant_code(i), role, group, profile, reset, episodes))
     return Schedule(protocol.name, protocol.version, protocol.hash, seed, tuple(participants))

@@ -23,6 +23,7 @@ from studies.storage_models import (
     PARTICIPANT_ROLES,
     PARTICIPANT_STATUSES,
     SCHEMA_VERSION,
+    SESSION_STATUSES,
     SESSION_TRANSITIONS,
     Assignment,
     Base,
@@ -60,9 +61,7 @@ def open_database(url: str) -> Database:
     try:
         tables = set(inspect(engine).get_table_names())
         if tables and "schema_info" not in tables:
-            raise StorageError(
-                f"{where}: has tables {sorted(tables)} but no schema_info; not a study database"
-            )
+            raise StorageError(f"{where}: has tables {sorted(tables)} but no schema_info; not a study database")
         with Session(engine) as s:
             info = s.get(SchemaInfo, 1) if tables else None
             if info is not None and info.version != SCHEMA_VERSION:
@@ -218,9 +217,7 @@ class Database:
             s.execute(delete(Participant).where(Participant.id == participant_id))
         return paths
 
-    def log_assignment(
-        self, study_id: int, decision: dict[str, Any], participant_id: int | None = None
-    ) -> Assignment:
+    def log_assignment(self, study_id: int, decision: dict[str, Any], participant_id: int | None = None) -> Assignment:
         return self._add(Assignment(study_id=study_id, participant_id=participant_id, decision=decision))
 
     def assignments_of(self, study_id: int) -> list[Assignment]:
@@ -245,9 +242,7 @@ class Database:
         with self._session() as s:
             return self._get(s, StudySession, session_id)
 
-    def update_session_status(
-        self, session_id: int, status: str, *, mcap_path: str | None = None
-    ) -> StudySession:
+    def update_session_status(self, session_id: int, status: str, *, mcap_path: str | None = None) -> StudySession:
         """Move a session along SESSION_TRANSITIONS; stamps started_at (first run) and ended_at (end)."""
         _check(status, SESSION_TRANSITIONS, "session status")
         with self._session() as s:
@@ -266,6 +261,12 @@ class Database:
             if mcap_path is not None:
                 row.mcap_path = mcap_path
         return row
+
+    def sessions_with_status(self, status: str) -> list[StudySession]:
+        """Sessions of any study in one status, e.g. the "running" ones a crash left behind."""
+        _check(status, SESSION_STATUSES, "session status")
+        with self._session() as s:
+            return list(s.scalars(select(StudySession).where(StudySession.status == status).order_by(StudySession.id)))
 
     def list_sessions(self, study_id: int) -> list[StudySession]:
         with self._session() as s:

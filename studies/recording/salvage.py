@@ -87,9 +87,7 @@ def _copy_complete_records(src: BinaryIO, out: BinaryIO) -> tuple[int, int | Non
     try:
         first = next(records)
     except (InvalidMagic, *_TORN) as exc:
-        raise RecordingError(
-            f"{getattr(src, 'name', 'file')} is not an MCAP file, nothing to salvage: {exc}"
-        ) from exc
+        raise RecordingError(f"{getattr(src, 'name', 'file')} is not an MCAP file, nothing to salvage: {exc}") from exc
     if not isinstance(first, Header):
         raise RecordingError("MCAP file does not start with a header record; nothing to salvage")
     writer = Writer(out, compression=CompressionType.ZSTD)

@@ -115,9 +115,7 @@ def _geom_primitives(g: GeomSpec) -> dict[str, list]:
         return {"spheres": [fm.SpherePrimitive(pose=pose, size=_vec([2 * s[0]] * 3), color=color)]}
     if g.kind in ("cylinder", "capsule"):  # (radius, half-length), axis along the local z
         r, half = s[0], s[1]
-        out = {
-            "cylinders": [fm.CylinderPrimitive(pose=pose, size=_vec([2 * r, 2 * r, 2 * half]), color=color)]
-        }
+        out = {"cylinders": [fm.CylinderPrimitive(pose=pose, size=_vec([2 * r, 2 * r, 2 * half]), color=color)]}
         if g.kind == "capsule":  # Foxglove has no capsule: add a sphere on each end of the cylinder
             tip = _rotate(g.quat, np.array([0.0, 0.0, half]))
             ball = _vec([2 * r] * 3)
@@ -139,9 +137,7 @@ def encode_image(rgb: np.ndarray, fmt: str = "png", quality: int = 90) -> bytes:
     """Encode an (H, W, 3) uint8 RGB image as PNG (lossless) or JPEG with Pillow."""
     if not isinstance(rgb, np.ndarray) or rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
         shape = getattr(rgb, "shape", None)
-        raise RecordingError(
-            f"image must be an (H, W, 3) uint8 array, got {shape} {getattr(rgb, 'dtype', '')}"
-        )
+        raise RecordingError(f"image must be an (H, W, 3) uint8 array, got {shape} {getattr(rgb, 'dtype', '')}")
     buf = io.BytesIO()
     image = Image.fromarray(np.ascontiguousarray(rgb))
     if fmt == "png":
@@ -184,9 +180,7 @@ class SessionRecorder:
         }
 
     @classmethod
-    def open(
-        cls, path: str | os.PathLike, metadata: dict[str, Any], *, overwrite: bool = False
-    ) -> SessionRecorder:
+    def open(cls, path: str | os.PathLike, metadata: dict[str, Any], *, overwrite: bool = False) -> SessionRecorder:
         """Create the file and write `metadata` (plus `format_version`) as the MCAP metadata record
         "session" (string values) and as one message on /session/metadata at t = 0."""
         path = Path(path)
@@ -203,9 +197,7 @@ class SessionRecorder:
             compression_threads=0,
         )
         try:
-            writer = foxglove.open_mcap(
-                path, allow_overwrite=overwrite, context=context, writer_options=options
-            )
+            writer = foxglove.open_mcap(path, allow_overwrite=overwrite, context=context, writer_options=options)
         except Exception as exc:  # foxglove-sdk raises its own exception types for I/O failures
             raise RecordingError(f"cannot create {path}: {exc}") from exc
         recorder = cls(path, writer, context, os.open(path, os.O_RDONLY))

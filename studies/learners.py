@@ -1,0 +1,30 @@
+"""The learners a protocol can name, an explicit registry of factories: (protocol, rng) -> Learner."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from learning.learner import Learner
+from learning.scripted import ScriptedLearner
+from studies.errors import StudiesError
+from studies.protocol import Protocol
+
+
+def _scripted(protocol: Protocol, rng: np.random.Generator) -> Learner:
+    cfg = dict(protocol.learner.config)
+    waypoints = cfg.pop("waypoints", None)
+    if not waypoints:
+        raise StudiesError(f"{protocol.name}: learner 'scripted' needs [[learner.config.waypoints]]")
+    return ScriptedLearner([dict(w) for w in waypoints], **cfg)
+
+
+LEARNERS: dict[str, Callable[[Protocol, np.random.Generator], Learner]] = {"scripted": _scripted}
+
+
+def make_learner(protocol: Protocol, rng: np.random.Generator) -> Learner:
+    kind = protocol.learner.kind
+    if kind not in LEARNERS:
+        raise StudiesError(f"{protocol.name}: learner {kind!r} is not available; learners: {sorted(LEARNERS)}")
+    return LEARNERS[kind](protocol, rng)

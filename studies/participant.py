@@ -1,0 +1,100 @@
+"""Participants: the person's side of a session, real (events from the browser) or simulated.
+
+Both produce sim's HumanInput vocabulary, and nothing else reaches the world. A simulated participant
+sees only what a person at the table would see, through `PersonView`: where things are, what the robot
+visibly does (its links, its status line), whether the card is up. It never sees the learner's state or
+the robot's sensor readings.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from typing import Protocol
+
+import numpy as np
+
+from sim.inputs import HumanInput
+from sim.world import World
+from studies.schedule import ScheduledEpisode
+
+
+class PersonView:
+    """What a person sees of the world at this moment (read-only, no sensors, no learner)."""
+
+    def __init__(self, world: World, robot_status: str = ""):
+        self._world = world
+        self.robot_status = robot_status
+
+    @property
+    def time(self) -> float:
+        return float(self._world.data.time)
+
+    def object_position(self, name: str) -> np.ndarray:
+        return self._world.data.xpos[self._world.model.body(name).id].copy()
+
+    def objects(self) -> dict[str, np.ndarray]:
+        return {n: self.object_position(n) for n in self._world.index.free_objects}
+
+    def body_position(self, name: str) -> np.ndarray:
+        """A robot link or any visible body, by name."""
+        return self._world.data.xpos[self._world.model.body(name).id].copy()
+
+    def body_axes(self, name: str) -> np.ndarray:
+        """A body's rotation (columns: its x, y, z axes in the world), e.g. where the head looks."""
+        return self._world.data.xmat[self._world.model.body(name).id].reshape(3, 3).copy()
+
+    @property
+    def card_shown(self) -> bool:
+        return self._world.person.card_shown
+
+    @property
+    def holding(self) -> str | None:
+        grab = self._world.hand.grab
+        return grab.body if grab is not None else None
+
+
+class Participant(Protocol):
+    code: str
+
+    def begin_episode(self, episode: ScheduledEpisode, view: PersonView) -> None: ...
+
+    def poll(self, view: PersonView) -> list[HumanInput]:
+        """The inputs of this control step (may be empty)."""
+        ...
+
+    def end_episode(self, outcome: str) -> None: ...
+
+
+class RealParticipant:
+    """A person in a browser: the server puts their inputs here from any thread; the session drains them."""
+
+    def __init__(self, code: str, max_pending: int = 1000):
+        self.code = code
+        self._queue: queue.Queue[HumanInput] = queue.Queue(maxsize=max_pending)
+        self._lock = threading.Lock()
+        self.dropped = 0
+
+    def submit(self, event: HumanInput) -> bool:
+        """Queue an input; False (and counted) when the queue is full, so a flood cannot stall the loop."""
+        try:
+            self._queue.put_nowait(event)
+            return True
+        except queue.Full:
+            with self._lock:
+                self.dropped += 1
+            return False
+
+    def begin_episode(self, episode: ScheduledEpisode, view: PersonView) -> None:
+        pass
+
+    def poll(self, view: PersonView) -> list[HumanInput]:
+        events = []
+        while True:
+            try:
+                events.append(self._queue.get_nowait())
+            except queue.Empty:
+                return events
+
+    def end_episode(self, outcome: str) -> None:
+        pass

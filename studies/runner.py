@@ -1,0 +1,161 @@
+"""Headless runs: a protocol with simulated participants, as fast as the CPU allows, fully recorded.
+
+`run_protocol` writes, under the output folder: one MCAP file per session, the SQLite database
+(`dyad.db`), a checkpoint per session (`checkpoints/`), and `summary.json`. At start it salvages what
+an interrupted earlier run left behind (sessions still marked running): their MCAP files are repaired
+up to the last flush and the sessions marked `recovered`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from sim.world import World, WorldConfig
+from studies.checkpoint import Checkpoint
+from studies.clock import FastClock
+from studies.errors import StudiesError
+from studies.learners import make_learner
+from studies.protocol import Protocol, list_protocols, load_named, load_protocol
+from studies.recording.channels import RECORDING_FORMAT_VERSION
+from studies.recording.salvage import salvage
+from studies.recording.writer import SessionRecorder
+from studies.schedule import compile_schedule
+from studies.session import EpisodeResult, Session
+from studies.session_log import LogRates, SessionLog
+from studies.simulated import make_participant
+from studies.storage import open_database
+from studies.summary import build_summary
+
+
+def resolve_protocol(name_or_path: str) -> Protocol:
+    path = Path(name_or_path)
+    if path.suffix == ".toml" and path.exists():
+        return load_protocol(path)
+    if name_or_path not in list_protocols():
+        raise StudiesError(f"unknown protocol {name_or_path!r}; protocols: {sorted(list_protocols())}")
+    return load_named(name_or_path)
+
+
+def recover_interrupted(db, out: Path) -> list[dict[str, Any]]:
+    """Salvage the MCAP files of sessions a crash left 'running' and mark those sessions recovered."""
+    recovered = []
+    for row in db.sessions_with_status("running"):
+        report = None
+        if row.mcap_path and Path(row.mcap_path).exists():
+            report = salvage(row.mcap_path)
+        db.update_session_status(row.id, "recovered")
+        recovered.append(
+            {"session": row.id, "mcap": row.mcap_path, "messages": getattr(report, "messages_recovered", 0)}
+        )
+    return recovered
+
+
+def run_protocol(
+    protocol_ref: str,
+    seed: int | None,
+    out: str | Path,
+    participants: int | None = None,
+    progress: bool = True,
+    world_config: WorldConfig | None = None,
+    rates: LogRates | None = None,
+) -> dict[str, Any]:
+    protocol = resolve_protocol(protocol_ref)
+    seed = protocol.seed if seed is None else seed
+    out = Path(out)
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    db = open_database(f"sqlite:///{(out / 'dyad.db').resolve()}")
+    try:
+        recovered = recover_interrupted(db, out)
+        for r in recovered:
+            print(
+                f"recovered interrupted session {r['session']}: {r['messages']} messages in {r['mcap']}",
+                file=sys.stderr,
+            )
+        schedule = compile_schedule(protocol, seed)
+        plan = schedule.participants
+        if participants is not None:
+            if not 1 <= participants <= len(plan):
+                raise StudiesError(f"--participants must be 1..{len(plan)} for protocol {protocol.name!r}")
+            plan = plan[:participants]
+        run_index = len(db.sessions_with_status("completed")) + len(db.sessions_with_status("recovered"))
+        study = db.create_study(
+            f"{protocol.name}-seed{seed}-run{run_index}", protocol.name, protocol.hash, protocol.version
+        )
+        world = World(world_config or WorldConfig())
+        model_hash = None
+        results: dict[str, list[EpisodeResult]] = {}
+        learner = None
+        total = sum(len(p.episodes) for p in plan)
+        bar = _progress(total, progress, protocol.name)
+        for ps in plan:
+            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(ps.index, 9)))
+            if learner is None or ps.reset_learner:
+                learner = make_learner(
+                    protocol, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(ps.index, 8)))
+                )
+            person = make_participant(ps.profile or "naive", ps.code, rng, world.config.control_dt)
+            prow = db.add_participant(study.id, ps.code, ps.role, group=ps.group, profile=ps.profile, status="active")
+            srow = db.create_session(prow.id, seed, protocol.hash)
+            mcap = (out / f"{study.name}_{ps.code}_s{srow.id}.mcap").resolve()
+            db.update_session_status(srow.id, "running", mcap_path=str(mcap))
+            if model_hash is None:
+                world.reset(protocol.scenario, 0)
+                model_hash = hashlib.sha256(world.scene_xml.xml.encode()).hexdigest()[:16]
+            metadata = {
+                "format_version": RECORDING_FORMAT_VERSION,
+                "session_id": str(srow.id),
+                "study": study.name,
+                "participant": ps.code,
+                "role": ps.role,
+                "condition": ps.group or "",
+                "protocol": protocol.name,
+                "protocol_version": protocol.version,
+                "protocol_hash": protocol.hash,
+                "seed": seed,
+                "scenario": protocol.scenario,
+                "learner": protocol.learner.kind,
+                "mujoco_version": mujoco.__version__,
+                "model_hash": model_hash,
+            }
+            with SessionRecorder.open(mcap, metadata) as recorder:
+                log = SessionLog(recorder, world, ps.code, protocol.learner.kind, rates or LogRates())
+
+                def on_end(result: EpisodeResult, ckpt: Checkpoint, srow=srow, ps=ps) -> None:
+                    db.add_episode(
+                        srow.id,
+                        result.index,
+                        result.phase,
+                        result.started_at,
+                        result.started_at + result.duration,
+                        result.outcome,
+                        result.reward,
+                        result.success,
+                        result.data,
+                    )
+                    ckpt.save(out / "checkpoints" / f"{study.name}_{ps.code}.npz")
+                    bar.update(1)
+
+                session = Session(world, learner, person, ps, protocol.scenario, log, FastClock(), seed, on_end)
+                results[ps.code] = session.run()
+            db.update_session_status(srow.id, "completed")
+            db.set_participant_status(prow.id, "completed")
+        bar.close()
+        world.close()
+        summary = build_summary(protocol, seed, results)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+        return summary
+    finally:
+        db.close()
+
+
+def _progress(total: int, enabled: bool, name: str):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=name, unit="episode", disable=not enabled, file=sys.stderr)

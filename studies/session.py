@@ -1,0 +1,143 @@
+"""Session: one participant's run of a protocol: world + learner + participant + recorder, tick by tick.
+
+Live (browser) and headless runs share every line here except the clock and the participant source.
+A tick (DESIGN §2): the participant's inputs, the learner's command, a world step, the learner's
+update, the recording. Episodes begin with a world reset from the schedule and end when the learner
+reports an outcome, or at the protocol's timeout, or when stopped; each end is written to the database,
+flushed to the MCAP file and checkpointed (world state, learner state, cursor).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from learning.learner import EpisodeInfo, EpisodeOutcome, Learner
+from sim.errors import InvalidInputError
+from sim.inputs import Grab, Release
+from sim.world import World
+from studies.checkpoint import Checkpoint
+from studies.participant import Participant, PersonView
+from studies.schedule import ParticipantSchedule, ScheduledEpisode
+from studies.session_log import SessionLog
+
+
+@dataclass
+class EpisodeResult:
+    phase: str
+    index: int  # within the phase
+    outcome: str
+    reward: float
+    success: bool | None
+    started_at: float  # session time [s]
+    duration: float  # simulated seconds
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+class Session:
+    def __init__(
+        self,
+        world: World,
+        learner: Learner,
+        participant: Participant,
+        schedule: ParticipantSchedule,
+        scenario: str,
+        log: SessionLog,
+        clock,
+        seed: int,
+        on_episode_end: Callable[[EpisodeResult, Checkpoint], None] | None = None,
+        on_tick: Callable[[World, str], None] | None = None,
+    ):
+        self.world, self.learner, self.participant = world, learner, participant
+        self.schedule, self.scenario, self.log, self.clock = schedule, scenario, log, clock
+        self.seed = seed
+        self.on_episode_end, self.on_tick = on_episode_end, on_tick
+        self.cursor = 0  # the next episode of the schedule
+        self.results: list[EpisodeResult] = []
+        self.status = ""
+        self.stop_requested = threading.Event()
+        self.late_steps = 0
+        self.dropped_inputs = 0
+
+    @property
+    def finished(self) -> bool:
+        return self.cursor >= len(self.schedule.episodes)
+
+    def run(self) -> list[EpisodeResult]:
+        while not self.finished and not self.stop_requested.is_set():
+            self.run_episode()
+        return self.results
+
+    def _episode_rng(self, index: int) -> np.random.Generator:
+        return np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(self.schedule.index, 7, index)))
+
+    def run_episode(self) -> EpisodeResult:
+        ep: ScheduledEpisode = self.schedule.episodes[self.cursor]
+        placement_by = ep.params.get("placement_by", "world")
+        placement = {p.object: (p.x, p.y) for p in ep.placements} if placement_by == "world" else None
+        obs = self.world.reset(self.scenario, self._episode_rng(self.cursor), placement, ep.person_present)
+        view = PersonView(self.world)
+        if self.cursor == 0 or not self.results:
+            self.log.scene()
+        start = self.log.offset
+        self.log.event(0.0, "episode_start", ep.phase, ep.index, exploration=ep.exploration)
+        self.participant.begin_episode(ep, view)
+        self.learner.begin_episode(EpisodeInfo(ep.phase, ep.index, ep.exploration, dict(ep.params)), obs)
+        self.clock.start(obs.time)
+        done: EpisodeOutcome | None = None
+        reason = "learner"
+        while done is None:
+            if self.stop_requested.is_set():
+                reason = "stopped"
+                break
+            if obs.time >= ep.timeout_s:
+                reason = "timeout"
+                break
+            inputs = self._valid(self.participant.poll(view), obs.time)
+            step = self.learner.act(obs)
+            obs = self.world.step(step.command, inputs)
+            self.learner.update(obs)
+            if inputs:
+                self.log.inputs(obs.time, inputs)
+            if step.decision is not None:
+                self.log.decision(obs.time, step.decision)
+            self.log.tick(obs)
+            self.status = view.robot_status = step.status
+            done = step.done
+            if self.on_tick is not None:
+                self.on_tick(self.world, step.status)
+            if self.clock.wait_until(obs.time) > 0.005:
+                self.late_steps += 1
+        if done is None:
+            done = EpisodeOutcome(reason, 0.0, False if reason == "timeout" else None)
+        self.learner.end_episode(done)
+        self.participant.end_episode(done.outcome)
+        result = EpisodeResult(ep.phase, ep.index, done.outcome, done.reward, done.success, start, obs.time, done.data)
+        self.results.append(result)
+        self.log.event(obs.time, "episode_end", ep.phase, ep.index, outcome=done.outcome, reward=done.reward)
+        self.log.offset += obs.time + 0.01  # the next episode starts after this one on the session timeline
+        self.cursor += 1
+        self.log.recorder.flush()
+        checkpoint = Checkpoint(self.world.get_state(), self.learner.state_dict(), self.schedule.code, self.cursor)
+        if self.on_episode_end is not None:
+            self.on_episode_end(result, checkpoint)
+        return result
+
+    def _valid(self, inputs: list, t: float) -> list:
+        """Inputs the world accepts; a bad one is logged and dropped, and the session goes on."""
+        if not inputs:
+            return inputs
+        valid, grabbing = [], self.world.hand.grab is not None
+        for event in inputs:
+            try:
+                self.world.check_input(event, grabbing)
+                valid.append(event)
+                grabbing = (grabbing or isinstance(event, Grab)) and not isinstance(event, Release)
+            except InvalidInputError as exc:
+                self.dropped_inputs += 1
+                self.log.warn(t, f"dropped input {event!r}: {exc}")
+        return valid

@@ -1,0 +1,93 @@
+"""What a session writes to its MCAP file, and how often: the recording consumes the session's events.
+
+Rates are per simulated second: body transforms at `tf_hz`, joint states at `joint_hz`, camera images
+at `image_hz`; every human input, learner decision and study event as it happens.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from sim.inputs import HumanInput, input_to_dict
+from sim.world import World
+from studies.recording.channels import (
+    TOPIC_HUMAN_INPUTS,
+    TOPIC_JOINT_STATES,
+    TOPIC_LEARNER_DECISIONS,
+    TOPIC_STUDY_EVENTS,
+)
+from studies.recording.writer import SessionRecorder
+
+
+@dataclass(frozen=True)
+class LogRates:
+    tf_hz: float = 20.0
+    joint_hz: float = 50.0
+    image_hz: float = 1.0
+
+
+class SessionLog:
+    def __init__(self, recorder: SessionRecorder, world: World, participant: str, learner: str, rates: LogRates):
+        self.recorder, self.world, self.participant, self.learner = recorder, world, participant, learner
+        self.rates = rates
+        self._next = {"tf": 0.0, "joint": 0.0, "image": 0.0}
+        self._last_image_time: float | None = None
+        names = []
+        for g in world.index.groups.values():
+            names += [world.model.joint(int(world.model.actuator_trnid[a, 0])).name for a in g.actuators]
+        self._joint_names = names
+        self._robot = world.scenario.robot
+        # Every episode restarts the world's clock; the recording's timeline is the session's, so each
+        # episode is written at `offset` + its simulated time.
+        self.offset = 0.0
+
+    def scene(self) -> None:
+        t = self.offset + float(self.world.data.time)
+        self.recorder.write_scene(t, self.world.geometry())
+        self.recorder.write_transforms(t, self.world.poses())
+        self._next = {"tf": t, "joint": t, "image": t}
+
+    def tick(self, obs) -> None:
+        t = self.offset + obs.time
+        if t >= self._next["joint"] - 1e-9:
+            position, velocity = [], []
+            for g in obs.joint_pos:
+                position += obs.joint_pos[g].tolist()
+                velocity += obs.joint_vel[g].tolist()
+            self.recorder.write_json(
+                TOPIC_JOINT_STATES,
+                t,
+                {"robot": self._robot, "names": self._joint_names, "position": position, "velocity": velocity},
+            )
+            self._next["joint"] = t + 1.0 / self.rates.joint_hz
+        if t >= self._next["tf"] - 1e-9:
+            self.recorder.write_transforms(t, self.world.poses())
+            self._next["tf"] = t + 1.0 / self.rates.tf_hz
+        if obs.images and t >= self._next["image"] - 1e-9 and obs.image_time != self._last_image_time:
+            for cam, img in obs.images.items():
+                self.recorder.write_image(self.offset + obs.image_time, cam, img)
+            self._last_image_time = obs.image_time
+            self._next["image"] = t + 1.0 / self.rates.image_hz
+
+    def inputs(self, t: float, events: list[HumanInput]) -> None:
+        t += self.offset
+        for e in events:
+            self.recorder.write_json(TOPIC_HUMAN_INPUTS, t, {"participant": self.participant, **input_to_dict(e)})
+
+    def decision(self, t: float, decision: dict[str, Any]) -> None:
+        name = str(decision.get("event", decision.get("decision", "decision")))
+        self.recorder.write_json(
+            TOPIC_LEARNER_DECISIONS, self.offset + t, {"learner": self.learner, "decision": name, "details": decision}
+        )
+
+    def event(self, t: float, event: str, phase: str | None = None, trial: int | None = None, **details) -> None:
+        payload: dict[str, Any] = {"event": event, "details": details}
+        if phase is not None:
+            payload["phase"] = phase
+        if trial is not None:
+            payload["trial"] = trial
+        self.recorder.write_json(TOPIC_STUDY_EVENTS, self.offset + t, payload)
+
+    def warn(self, t: float, message: str) -> None:
+        self.recorder.write_log(self.offset + t, "warning", message)
