@@ -9,7 +9,7 @@ import numpy as np
 GEOM_KINDS = ("plane", "sphere", "capsule", "ellipsoid", "cylinder", "box")
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Pose:
     """A body's pose in the world frame: position [m] and orientation as a wxyz unit quaternion."""
 

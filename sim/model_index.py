@@ -88,6 +88,8 @@ class ModelIndex:
         self.card = int(m.body_mocapid[m.body("card").id])
         self.bodies_with_geoms = tuple(b for b in range(m.nbody) if m.body_geomnum[b] > 0)
         self.body_names = tuple(m.body(b).name or "world" for b in self.bodies_with_geoms)
+        self.posed_bodies = np.array([b for b in self.bodies_with_geoms if b != 0], dtype=int)
+        self.posed_names = tuple(m.body(int(b)).name for b in self.posed_bodies)
 
     def joints_of(self, groups: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
         """Actuator ids and qpos addresses of the given groups, concatenated."""

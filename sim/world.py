@@ -297,11 +297,10 @@ class World:
     # -- for viewers and logs -------------------------------------------------------------------------
     def poses(self) -> list[Pose]:
         d, idx = self.data, self.index
-        return [  # the world body is the root frame itself (identity), so it has no pose of its own
-            Pose(name, d.xpos[b].copy(), d.xquat[b].copy())
-            for name, b in zip(idx.body_names, idx.bodies_with_geoms, strict=True)
-            if b != 0
-        ]
+        # The world body is the root frame itself (identity), so it has no pose of its own.
+        ids = idx.posed_bodies
+        pos, quat = d.xpos[ids], d.xquat[ids]  # one copy each, rows handed out
+        return [Pose(name, pos[i], quat[i]) for i, name in enumerate(idx.posed_names)]
 
     def geometry(self) -> list[GeomSpec]:
         return self._geometry

@@ -9,6 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from sim.inputs import HumanInput, input_to_dict
 from sim.world import World
 from studies.recording.channels import (
@@ -51,10 +53,8 @@ class SessionLog:
     def tick(self, obs) -> None:
         t = self.offset + obs.time
         if t >= self._next["joint"] - 1e-9:
-            position, velocity = [], []
-            for g in obs.joint_pos:
-                position += obs.joint_pos[g].tolist()
-                velocity += obs.joint_vel[g].tolist()
+            position = np.concatenate(list(obs.joint_pos.values())).tolist()
+            velocity = np.concatenate(list(obs.joint_vel.values())).tolist()
             self.recorder.write_json(
                 TOPIC_JOINT_STATES,
                 t,
