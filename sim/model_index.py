@@ -10,6 +10,7 @@ import numpy as np
 from sim.scene import SceneXml
 
 _FREE = int(mujoco.mjtJoint.mjJNT_FREE)
+RANGE_TOLERANCE = 1e-9  # [rad]: commands beyond a joint range by more than this are refused
 
 
 @dataclass(frozen=True)
@@ -22,6 +23,8 @@ class Group:
     qvel: np.ndarray
     low: np.ndarray  # ctrl range [rad]
     high: np.ndarray
+    low_tol: np.ndarray  # the range widened by the world's tolerance, for validation
+    high_tol: np.ndarray
 
 
 class ModelIndex:
@@ -38,6 +41,8 @@ class ModelIndex:
                 m.jnt_dofadr[joints].astype(int),
                 m.actuator_ctrlrange[ids, 0].copy(),
                 m.actuator_ctrlrange[ids, 1].copy(),
+                m.actuator_ctrlrange[ids, 0] - RANGE_TOLERANCE,
+                m.actuator_ctrlrange[ids, 1] + RANGE_TOLERANCE,
             )
         joint_group = {int(m.actuator_trnid[a, 0]): g.name for g in self.groups.values() for a in g.actuators}
         root = m.body(scene.robot.root_body).id

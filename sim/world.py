@@ -27,7 +27,6 @@ STATE_VERSION = 1
 WORKSPACE_RADIUS = 4.0  # a grab target further than this from the origin is absurd [m]
 CARD_COLOURS = ("white",)
 BUTTONS = {"katana": ("gripper",), "dexter": ()}
-RANGE_TOLERANCE = 1e-9  # [rad]: commands beyond a joint range by more than this are refused
 Command = Mapping[str, "np.ndarray | list[float] | tuple[float, ...]"]
 
 
@@ -172,10 +171,11 @@ class World:
                 raise InvalidCommandError(
                     f"group {gname!r} takes {group.low.shape[0]} joint targets, got shape {arr.shape}"
                 )
-            if not np.all(np.isfinite(arr)):
-                raise InvalidCommandError(f"group {gname!r}: targets must be finite, got {arr.tolist()}")
-            bad = (arr < group.low - RANGE_TOLERANCE) | (arr > group.high + RANGE_TOLERANCE)
-            if np.any(bad):
+            # One comparison checks range and finiteness (NaN fails it); messages are built only on failure.
+            if not ((arr >= group.low_tol) & (arr <= group.high_tol)).all():
+                if not np.isfinite(arr).all():
+                    raise InvalidCommandError(f"group {gname!r}: targets must be finite, got {arr.tolist()}")
+                bad = (arr < group.low_tol) | (arr > group.high_tol)
                 i = int(np.argmax(bad))
                 raise InvalidCommandError(
                     f"group {gname!r} joint {i}: target {arr[i]!r} outside [{group.low[i]!r}, {group.high[i]!r}] rad"
