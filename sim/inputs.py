@@ -12,21 +12,30 @@ from typing import Literal
 Vec3 = tuple[float, float, float]
 
 
+Quat = tuple[float, float, float, float]
+
+
 @dataclass(frozen=True)
 class Grab:
-    """Take hold of `body` at `point` and pull it towards `target` (MuJoCo's mouse spring)."""
+    """Take hold of `body` at `point` and pull it towards `target` (MuJoCo's mouse spring).
+
+    With `orientation` (a wxyz quaternion in the world frame) the hand also turns the body towards that
+    orientation, as a hand closed around a wrist does; a mouse gives only the point (None).
+    """
 
     body: str
     point: Vec3
     target: Vec3
+    orientation: Quat | None = None
     kind: Literal["grab"] = "grab"
 
 
 @dataclass(frozen=True)
 class Drag:
-    """Move the held point's target."""
+    """Move the held point's target (and, if given, the orientation the hand holds)."""
 
     target: Vec3
+    orientation: Quat | None = None
     kind: Literal["drag"] = "drag"
 
 
@@ -77,7 +86,7 @@ def input_to_dict(event: HumanInput) -> dict:
     """A JSON-ready dict of an input (for logs and the wire); `input_from_dict` inverts it."""
     out = {"kind": event.kind}
     for key, value in vars(event).items():
-        if key != "kind":
+        if key != "kind" and not (key == "orientation" and value is None):
             out[key] = list(value) if isinstance(value, tuple) else value
     return out
 

@@ -22,6 +22,7 @@ class GrabState:
     target: np.ndarray  # where the hand is [m], world frame
     localmass: float  # effective mass at the grab point [kg]
     groups: tuple[str, ...]  # actuator groups in teach mode
+    orientation: np.ndarray | None = None  # wxyz the hand holds the body at, if it does
 
 
 class HumanHand:
@@ -47,6 +48,7 @@ class HumanHand:
         groups: tuple[str, ...],
         actuators: np.ndarray,
         qpos_adr: np.ndarray,
+        orientation: np.ndarray | None = None,
     ) -> None:
         self.stop()
         m, d = self._m, self._d
@@ -60,6 +62,7 @@ class HumanHand:
         self._pert.select = bid
         self._pert.localpos[:] = localpos
         self._pert.localmass = self.grab.localmass
+        self._hold(orientation)
         self._set_teach(actuators, qpos_adr)
 
     def restore(
@@ -71,6 +74,7 @@ class HumanHand:
         groups: tuple[str, ...],
         actuators: np.ndarray,
         qpos_adr: np.ndarray,
+        orientation: np.ndarray | None = None,
     ) -> None:
         """Resume a grab from a checkpoint exactly as it was (no recomputed effective mass)."""
         self.stop()
@@ -79,11 +83,27 @@ class HumanHand:
         self._pert.select = bid
         self._pert.localpos[:] = localpos
         self._pert.localmass = localmass
+        self._hold(orientation)
         self._set_teach(actuators, qpos_adr)
 
-    def move(self, target: np.ndarray) -> None:
+    def move(self, target: np.ndarray, orientation: np.ndarray | None = None) -> None:
         if self.grab is not None:
             self.grab.target = target.copy()
+            if orientation is not None:
+                self._hold(orientation)
+
+    def _hold(self, orientation: np.ndarray | None) -> None:
+        """Turn the rotational spring on towards `orientation` (wxyz), or leave the body free to turn."""
+        translate = int(mujoco.mjtPertBit.mjPERT_TRANSLATE)
+        if orientation is None:
+            self._pert.active = translate
+            if self.grab is not None and self.grab.orientation is None:
+                return
+        else:
+            self._pert.active = translate | int(mujoco.mjtPertBit.mjPERT_ROTATE)
+            self._pert.refquat[:] = orientation
+        if self.grab is not None:
+            self.grab.orientation = None if orientation is None else np.array(orientation, dtype=float)
 
     def stop(self) -> None:
         if self.grab is None:

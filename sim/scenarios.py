@@ -24,8 +24,12 @@ KATANA_TABLE_X = (-0.35, 0.85)
 KATANA_TABLE_Y = (-0.7, 0.7)
 KATANA_TABLE_TOP = 0.75
 CAN_RADIUS, CAN_HALF_HEIGHT = 0.025, 0.05
-PICKUP_XY = (0.36, 0.0)
-BOX1_XY, BOX2_XY = (0.12, 0.36), (0.12, -0.36)  # box 1 on the robot's left, box 2 on its right
+PICKUP_XY = (0.40, 0.0)
+BOX1_XY, BOX2_XY = (0.18, 0.34), (0.18, -0.34)  # box 1 on the robot's left, box 2 on its right
+# The Katana stands on a pedestal: its wrist pitch (±116.5°) rules out reaching down to the table from
+# the table's own level, and 0.20 m up it reaches the pick-up place and both boxes with the gripper
+# tilted 45-60° down (checked by inverse kinematics over the scene's targets).
+KATANA_PEDESTAL = 0.20
 CAN_STORAGE = {"red_can": (0.70, 0.55), "green_can": (0.70, -0.55)}  # out of the Katana's reach
 
 
@@ -126,7 +130,16 @@ def _katana_pick_place() -> SceneXml:
         f'<camera name="pickup_camera" pos="{PICKUP_XY[0] + 0.42!r} 0 {top + 0.22!r}"'
         f' xyaxes="0 1 0 -0.4 0 1" fovy="60"/>'
     )
-    return build_scene("katana_pick_place", katana_xml((0.0, 0.0, top)), [table, pickup, *cans, *boxes], [camera])
+    pedestal = (
+        f'<body name="pedestal" pos="0 0 {top + KATANA_PEDESTAL / 2!r}"><geom name="pedestal_geom" type="cylinder"'
+        f' size="0.09 {KATANA_PEDESTAL / 2!r}" rgba="0.3 0.3 0.33 1"/></body>'
+    )
+    return build_scene(
+        "katana_pick_place",
+        katana_xml((0.0, 0.0, top + KATANA_PEDESTAL)),
+        [table, pedestal, pickup, *cans, *boxes],
+        [camera],
+    )
 
 
 def _ball_anywhere(rng: np.random.Generator) -> dict[str, tuple[float, float]]:
@@ -184,7 +197,7 @@ SCENARIOS: dict[str, Scenario] = {
         avatar_xy=(1.25, 0.0),
         person_present=True,
         default_placement=_cans_in_storage,
-        robot_base=(0.0, 0.0, KATANA_TABLE_TOP),
+        robot_base=(0.0, 0.0, KATANA_TABLE_TOP + KATANA_PEDESTAL),
     ),
 }
 

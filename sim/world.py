@@ -203,13 +203,15 @@ class World:
                 )
             groups = self.index.teach_groups.get(event.body, ())
             acts, qadr = self.index.joints_of(groups)
-            return lambda: self.hand.start(event.body, point, target, groups, acts, qadr)
+            quat = _unit_quat(event.orientation)
+            return lambda: self.hand.start(event.body, point, target, groups, acts, qadr, quat)
         if isinstance(event, Drag):
             target = _finite3(event.target, "drag target")
             _within_workspace(target)
             if not grabbing:
                 raise InvalidInputError("drag without a grab: send Grab(body, point, target) first")
-            return lambda: self.hand.move(target)
+            quat = _unit_quat(event.orientation)
+            return lambda: self.hand.move(target, quat)
         if isinstance(event, Release):
             return self.hand.stop
         if isinstance(event, ShowCard):
@@ -321,6 +323,7 @@ class World:
                 "target": g.target.tolist(),
                 "localmass": g.localmass,
                 "groups": list(g.groups),
+                "orientation": None if g.orientation is None else g.orientation.tolist(),
             }
         )
         return WorldState(
@@ -348,8 +351,16 @@ class World:
             g = state.grab
             groups = tuple(g["groups"])
             acts, qadr = self.index.joints_of(groups)
+            held = g.get("orientation")
             self.hand.restore(
-                g["body"], np.array(g["localpos"]), np.array(g["target"]), g["localmass"], groups, acts, qadr
+                g["body"],
+                np.array(g["localpos"]),
+                np.array(g["target"]),
+                g["localmass"],
+                groups,
+                acts,
+                qadr,
+                None if held is None else np.array(held),
             )
         mujoco.mj_forward(m, d)
 
@@ -362,6 +373,19 @@ def _finite3(value, what: str) -> np.ndarray:
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise InvalidInputError(f"{what} must be three finite numbers [m], got {value!r}")
     return arr
+
+
+def _unit_quat(value) -> np.ndarray | None:
+    """A held orientation: None, or four finite numbers of unit norm (wxyz), normalised."""
+    if value is None:
+        return None
+    try:
+        q = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"orientation must be a wxyz quaternion, got {value!r}") from None
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-3:
+        raise InvalidInputError(f"orientation must be four finite numbers of unit norm (wxyz), got {value!r}")
+    return q / np.linalg.norm(q)
 
 
 def _within_workspace(target: np.ndarray) -> None:

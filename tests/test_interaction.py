@@ -148,3 +148,68 @@ def test_katana_button_reads_pressed_for_a_moment(world):
     for _ in range(40):
         obs = world.step()
     assert obs.buttons == {"gripper": False}
+
+
+def _gripper_quat(yaw: float, tilt: float) -> tuple:
+    """Gripper axis pointing out at `yaw`, tilted down by `tilt`, fingers closing horizontally."""
+    import mujoco
+
+    z = np.array([np.cos(yaw) * np.cos(tilt), np.sin(yaw) * np.cos(tilt), -np.sin(tilt)])
+    x = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    R = np.column_stack([x, np.cross(z, x), z])
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, R.flatten())
+    return tuple(q)
+
+
+def test_a_hand_on_the_katana_wrist_guides_a_pick_and_place(world):
+    """Holding the wrist (point and orientation), a person brings the gripper to the can, the gripper
+    closes on it, and carried over box 1 and opened, the can drops into the box."""
+    from sim.scenarios import BOX1_XY, PICKUP_XY
+
+    world.reset("katana_pick_place", 0, placement={"red_can": PICKUP_XY})
+    m, d = world.model, world.data
+    for _ in range(150):
+        world.step({"arm": [0.0, 1.75, -1.75, -1.55, 0.0], "gripper": [0.3]})
+    wrist, tcp = m.body("katana_link5").id, m.site("katana_tcp").id
+    p = d.xpos[wrist].copy()
+    tilt = np.radians(50)
+    world.step(inputs=[Grab("katana_link5", tuple(p), tuple(p), _gripper_quat(0.0, 0.0))])
+
+    def guide(tcp_goal, quat):
+        R = np.zeros(9)
+        import mujoco
+
+        mujoco.mju_quat2Mat(R, np.array(quat))
+        goal = np.asarray(tcp_goal) - R.reshape(3, 3)[:, 2] * 0.166  # TCP is 0.166 m out from the wrist
+        start = world.hand.grab.target.copy()
+        for s in np.linspace(0, 1, int(np.linalg.norm(goal - start) / 0.0025) + 2)[1:]:
+            obs = world.step(inputs=[Drag(tuple(start + (goal - start) * s), quat)])
+        for _ in range(30):
+            obs = world.step()
+        return obs
+
+    down = _gripper_quat(0.0, tilt)
+    guide((0.30, 0.0, 1.0), down)
+    obs = guide((PICKUP_XY[0], PICKUP_XY[1], 0.80), down)
+    assert np.linalg.norm(d.site_xpos[tcp] - (PICKUP_XY[0], PICKUP_XY[1], 0.80)) < 0.03
+    assert 0 < obs.ir_range["centre"] < 0.12  # the can is between the fingers
+    for _ in range(40):
+        obs = world.step({"gripper": [-0.44]})
+    assert min(obs.finger_force["left_front"], obs.finger_force["right_front"]) > 0.5  # holding it
+    guide((PICKUP_XY[0], 0.0, 0.95), down)
+    yaw = np.arctan2(BOX1_XY[1], BOX1_XY[0])
+    guide((BOX1_XY[0], BOX1_XY[1], 0.93), _gripper_quat(yaw, tilt))
+    assert world.ground_truth().object_pos["red_can"][2] > 0.88  # carried, not dropped
+    for _ in range(100):
+        world.step({"gripper": [0.3]})
+    can = world.ground_truth().object_pos["red_can"]
+    assert np.linalg.norm(can[:2] - np.array(BOX1_XY)) < 0.065 and can[2] < 0.83  # in box 1
+
+
+def test_orientation_must_be_a_unit_quaternion(world):
+    world.reset("katana_pick_place", 0)
+    p = tuple(world.data.xpos[world.model.body("katana_link5").id])
+    for bad in [(1.0, 0.0, 0.0), (2.0, 0.0, 0.0, 0.0), (float("nan"), 0.0, 0.0, 1.0)]:
+        with pytest.raises(InvalidInputError, match="orientation"):
+            world.step(inputs=[Grab("katana_link5", p, p, bad)])
