@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 # Mesa's EGL and its software (llvmpipe) driver: MuJoCo renders the robots' cameras with them on CPU.
-APT_PACKAGES := libegl1 libgl1-mesa-dri libgles2 libglvnd0
+APT_PACKAGES := libegl1 libgl1-mesa-dri libgles2 libglvnd0 chromium fonts-dejavu-core fonts-liberation
 export MUJOCO_GL ?= egl
 
 .PHONY: setup system-deps serve demo test lint bench clean
@@ -28,9 +28,10 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 serve: setup
-	$(VENV)/bin/dyad demo
+	$(VENV)/bin/dyad serve
 
-demo: serve
+demo: setup
+	$(VENV)/bin/dyad demo
 
 lint: setup
 	$(VENV)/bin/ruff check .

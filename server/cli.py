@@ -44,9 +44,23 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _serve(args: argparse.Namespace) -> int:
+    from server.serve import serve
+    from server.settings import Settings
+
+    overrides = {k: v for k, v in (("host", args.host), ("port", args.port), ("data_dir", args.data)) if v is not None}
+    serve(Settings(**overrides))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dyad", description="Dyad Studio: people teach and help learning robots.")
     sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("serve", help="run the studio: the API, live sessions and the participants' viewer")
+    p.add_argument("--host", default=None, help="default 127.0.0.1 (DYAD_HOST)")
+    p.add_argument("--port", type=int, default=None, help="default 8000 (DYAD_PORT)")
+    p.add_argument("--data", default=None, help="data folder: database, recordings (default ./data)")
+    p.set_defaults(func=_serve)
     p = sub.add_parser("worlds", help="list the simulated scenarios")
     p.set_defaults(func=_worlds)
     p = sub.add_parser("demo", help="run every scenario with a simulated person and save pictures of it")

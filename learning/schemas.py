@@ -1,0 +1,276 @@
+"""Schemas of 001 §II as actions with absorbing states: SEARCH-TRACK (φ0, φ1), GRASP (φ2, φ3), REACH (φ4).
+
+A schema runs a fixed policy over the predicates of its controllers (001 Fig. 2) and reports its own
+predicate by eq. 2: X not running, 0 outside its absorbing states, 1 in an absorbing goal state, and -
+when no controller has a stimulus or it ends in an absorbing state without one (GRASP closing on
+nothing: 001's (1, −1); 000 calls it the unrewarding absorbing state). Velocity commands per actuator
+group come out; the learner integrates them into servo targets. The arm (and hand) is chosen by the
+object's side (001 §III-A): left for y ≥ 0, right otherwise.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from learning.control_basis import (
+    Composite,
+    ForceController,
+    ImageTrackController,
+    JointPositionController,
+    Predicate,
+    QuiescenceDetector,
+    ReachController,
+    StepContext,
+)
+
+P = Predicate
+Velocities = dict[str, np.ndarray]
+
+
+def eq2(running: bool, predicates: Sequence[Predicate], goal: bool, failure: bool) -> Predicate:
+    """The predicate of a schema (001 eq. 2): its controllers' predicates and whether its state is an
+    absorbing goal or failure state."""
+    if not running:
+        return P.NOT_RUNNING
+    if failure or all(p is P.NO_STIMULUS for p in predicates):
+        return P.NO_STIMULUS
+    return P.CONVERGED if goal else P.DESCENDING
+
+
+def object_side(ctx: StepContext, default: str = "right") -> str:
+    pos = None if ctx.percept is None else ctx.percept.object_position
+    return default if pos is None else ("left" if pos[1] >= 0 else "right")
+
+
+class Action(ABC):
+    """A schema or controller used as an action: start, step until its predicate is absorbing, stop."""
+
+    name: str
+    effectors: tuple[str, ...] = ()
+
+    def __init__(self):
+        self.predicate = P.NOT_RUNNING
+
+    @abstractmethod
+    def start(self, ctx: StepContext, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """Begin; position targets to set at once (a preshape), per actuator group."""
+
+    @abstractmethod
+    def step(self, ctx: StepContext) -> Velocities: ...
+
+    def stop(self) -> None:
+        self.predicate = P.NOT_RUNNING
+
+    def controller_predicates(self) -> dict[str, str]:
+        return {}
+
+
+class SearchTrack(Action):
+    """φ0 saccades to random head configurations until a feature is found; φ1 then keeps it centred.
+
+    The saccade targets form a grid over the table; a configuration where a feature was found before
+    is drawn more often (the context-sensitive distribution of 001). Absorbing: tracking converged (1);
+    `max_saccades` without a feature (-). Once converged it keeps tracking when stepped.
+    """
+
+    name, effectors = "search_track", ("head",)
+
+    def __init__(
+        self,
+        pans=(-0.6, -0.2, 0.2, 0.6),
+        tilts=(0.55, 0.85),
+        max_saccades: int = 8,
+        dwell_steps: int = 25,
+        dt: float = 0.01,
+    ):
+        super().__init__()
+        self.grid = np.array([(p, t) for p in pans for t in tilts], float)
+        self.found_counts = np.zeros(len(self.grid))
+        self.max_saccades, self.dwell_steps = max_saccades, dwell_steps
+        self.saccade = JointPositionController(
+            "saccade", "head", self.grid[0], QuiescenceDetector(dt, 1e-5, 2e-3, 5, 10), gain=4.0
+        )
+        self.track = ImageTrackController(QuiescenceDetector(dt, 4.5e-4, 1e-3, 10, 10))
+
+    def start(self, ctx, rng):
+        self.rng, self.saccades, self._cell = rng, 0, None
+        self.track.stop()
+        self._next_saccade()
+        return {}
+
+    def _next_saccade(self) -> None:
+        self.saccades += 1
+        w = 1.0 + self.found_counts
+        self._cell = int(self.rng.choice(len(self.grid), p=w / w.sum()))
+        self.saccade.reference = self.grid[self._cell]
+        self.saccade.start()
+        self._dwell = 0
+
+    def step(self, ctx):
+        visible = ctx.percept is not None and ctx.percept.target_image is not None
+        if visible and not self.track.running:
+            if self.saccade.running and self._cell is not None:
+                self.found_counts[self._cell] += 1
+            self.saccade.stop()
+            self.track.start()
+        out = None
+        if self.track.running:
+            out = self.track.step(ctx)
+            if self.track.predicate is P.NO_STIMULUS:  # the feature outran the tracker: search again
+                self.track.stop()
+                self._next_saccade()
+        elif self.saccade.running:
+            out = self.saccade.step(ctx)
+            if self.saccade.predicate is P.CONVERGED:
+                self._dwell += 1  # hold still long enough for a fresh, still image
+                if self._dwell > self.dwell_steps and self.saccades < self.max_saccades:
+                    self._next_saccade()
+        exhausted = self.saccades >= self.max_saccades and self._dwell > self.dwell_steps
+        self.predicate = eq2(
+            True,
+            (self.saccade.predicate, self.track.predicate),
+            self.track.predicate is P.CONVERGED,
+            exhausted and not self.track.running,
+        )
+        return {} if out is None else {"head": out[0]}
+
+    def stop(self):
+        super().stop()
+        self.saccade.stop()
+        self.track.stop()
+
+    def controller_predicates(self):
+        return {"phi0": str(self.saccade.predicate), "phi1": str(self.track.predicate)}
+
+
+class Grasp(Action):
+    """φ2 flexes the fingers toward `closed`; φ3, asserted meanwhile, then holds a reference tip force.
+
+    001 Fig. 2(b): after φ2 converges, (1, −) is absorbing (nothing in the hand: predicate -), (1, 1)
+    absorbing (force closure: 1), (1, 0) runs φ3 until 1 or `force_steps` pass (then -).
+    """
+
+    name = "grasp"
+
+    def __init__(self, closed=(2.2, 2.2, 2.2), force: float = 1.0, force_steps: int = 300, dt: float = 0.01):
+        super().__init__()
+        self.closed, self.force, self.force_steps, self.dt = np.asarray(closed, float), force, force_steps, dt
+
+    def start(self, ctx, rng):
+        self.side = object_side(ctx)
+        self.effectors = (f"{self.side}_hand",)
+        spread = float(ctx.frame.joint_pos[self.effectors[0]][0])
+        self.flex = JointPositionController(
+            "flex",
+            self.effectors[0],
+            (spread, *self.closed),
+            QuiescenceDetector(self.dt, 1e-4, 2e-3, 10, 20),
+            gain=4.0,
+            mask=(0, 1, 1, 1),
+        )
+        self.hold = ForceController(
+            self.side, QuiescenceDetector(self.dt, 0.5 * 3 * (0.25 * self.force) ** 2), reference=self.force
+        )
+        self.flex.start()
+        self.hold.start()
+        self._force_steps, self._done = 0, None
+        return {}
+
+    def step(self, ctx):
+        if self._done is not None:  # absorbing: keep squeezing an object, leave an empty hand be
+            out = self.hold.step(ctx) if self._done is P.CONVERGED else None
+            return {} if out is None else {self.effectors[0]: out[0]}
+        force_cmd = self.hold.step(ctx)  # φ3's predicate, asserted while φ2 closes
+        out = None
+        if self.flex.predicate is not P.CONVERGED:
+            out = self.flex.step(ctx)
+        if self.flex.predicate is P.CONVERGED:
+            if self.hold.predicate in (P.NO_STIMULUS, P.CONVERGED):
+                self._done = self.hold.predicate
+            else:
+                out, self._force_steps = force_cmd, self._force_steps + 1
+                if self._force_steps > self.force_steps:
+                    self._done = P.NO_STIMULUS
+        self.predicate = eq2(
+            True, (self.flex.predicate, self.hold.predicate), self._done is P.CONVERGED, self._done is P.NO_STIMULUS
+        )
+        return {} if out is None else {self.effectors[0]: out[0]}
+
+    def controller_predicates(self):
+        if not hasattr(self, "flex"):
+            return {}
+        return {"phi2": str(self.flex.predicate), "phi3": str(self.hold.predicate)}
+
+
+class Reach(Action):
+    """φ4 (posture ◁ reach): the grasp point to the object's triangulated position plus `offset`, the
+    redundancy of the 7-DOF arm spent on a forward-reaching `posture` in the reach's nullspace. An arm
+    far from that posture (more than `ready_distance` [rad] on a joint, e.g. hanging straight at the zero
+    pose, a singularity from which the Cartesian descent folds the elbow backwards into its limits)
+    first moves to it in joint space. The hand is preshaped open at the start. Predicate: - without an
+    object position, 0 while moving, 1 when converged or stalled at full stretch."""
+
+    name = "reach"
+
+    def __init__(
+        self,
+        kinematics: Any,
+        offset=(0.0, 0.0, 0.0),
+        posture=(0.0, 1.2, 0.0, 1.2, 0.0, 0.6, 0.0),
+        preshape=(0.0, 0.0, 0.0, 0.0),
+        ready_distance: float = 0.6,
+        dt: float = 0.01,
+    ):
+        super().__init__()
+        self.kinematics, self.offset, self.dt = kinematics, np.asarray(offset, float), dt
+        self.posture, self.preshape = np.asarray(posture, float), np.asarray(preshape, float)
+        self.ready_distance = ready_distance
+
+    def _target(self, ctx):
+        pos = None if ctx.percept is None else ctx.percept.object_position
+        return None if pos is None or self.kinematics is None else np.asarray(pos, float) + self.offset
+
+    def start(self, ctx, rng):
+        self.side = object_side(ctx)
+        arm = f"{self.side}_arm"
+        self.effectors = (arm,)
+        reach = ReachController(
+            self.kinematics, self.side, self._target, QuiescenceDetector(self.dt, 5e-5, 5e-4, 20, 30)
+        )
+        posture = JointPositionController("posture", arm, self.posture, QuiescenceDetector(self.dt), gain=0.5)
+        self.controller = Composite(reach, posture)
+        self.ready = JointPositionController("ready", arm, self.posture, QuiescenceDetector(self.dt, 0.5 * 0.15**2))
+        far = np.abs(np.asarray(ctx.frame.joint_pos[arm], float) - self.posture).max() > self.ready_distance
+        (self.ready if far else self.controller).start()
+        return {f"{self.side}_hand": self.preshape.copy()}
+
+    def step(self, ctx):
+        if self.ready.running:
+            if self._target(ctx) is None:
+                self.ready.stop()
+                self.predicate = P.NO_STIMULUS
+                return {}
+            out = self.ready.step(ctx)
+            self.predicate = P.DESCENDING
+            if self.ready.predicate is not P.CONVERGED:
+                return {} if out is None else {self.effectors[0]: out[0]}
+            self.ready.stop()
+            self.controller.start()
+        out = self.controller.step(ctx)
+        self.predicate = self.controller.predicate
+        return {} if out is None else {self.effectors[0]: out[0]}
+
+    def stop(self):
+        super().stop()
+        if hasattr(self, "controller"):
+            self.controller.stop()
+            self.ready.stop()
+
+    def controller_predicates(self):
+        if not hasattr(self, "controller"):
+            return {}
+        return {"ready": str(self.ready.predicate), "phi4": str(self.controller.predicate)}

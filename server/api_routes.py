@@ -1,0 +1,166 @@
+"""The sessions API: experimenters create and control sessions; participants send inputs to their own."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
+
+from fastapi import APIRouter, Body, Request, WebSocket, status
+from pydantic import TypeAdapter, ValidationError
+
+from server.auth import Authenticator, AuthError, Principal, presented_token
+from server.deps import Caller, Entry, Experimenter, Registry
+from server.errors import QueueFullError, SessionStateError
+from server.relay import deny, origin_allowed
+from server.schemas import (
+    API_VERSION,
+    Health,
+    InputAccepted,
+    InputIn,
+    ParticipantLink,
+    SessionCreate,
+    SessionCreated,
+    SessionStatus,
+    clean_errors,
+)
+from server.sessions import SessionEntry, SessionNotFoundError
+from sim.errors import InvalidInputError
+from sim.scenarios import SCENARIOS
+
+router = APIRouter(prefix="/api")
+_input_adapter: TypeAdapter = TypeAdapter(InputIn)
+WS_MAX_MESSAGE = 4096  # [bytes]: an input is a few dozen
+
+
+def _status(entry: SessionEntry) -> SessionStatus:
+    return SessionStatus(
+        id=entry.id, scenario=entry.scenario, seed=entry.seed, created_at=entry.created_at, status=entry.live.status()
+    )
+
+
+def _link(request: Request, entry: SessionEntry, token: str) -> dict[str, str]:
+    path = f"/s/{entry.id}?token={token}"
+    base = request.app.state.settings.public_url or str(request.base_url)
+    return {"participant_token": token, "participant_path": path, "participant_url": base.rstrip("/") + path}
+
+
+@router.get("/health", response_model=Health, tags=["meta"])
+def health(sessions: Registry) -> Health:
+    return Health(status="ok", version=API_VERSION, live_sessions=sessions.live_count)
+
+
+@router.get("/scenarios", tags=["sessions"])
+def scenarios(who: Experimenter) -> list[dict[str, str]]:
+    return [{"name": n, "robot": s.robot, "description": s.description} for n, s in SCENARIOS.items()]
+
+
+@router.post("/sessions", response_model=SessionCreated, status_code=status.HTTP_201_CREATED, tags=["sessions"])
+def create_session(request: Request, who: Experimenter, sessions: Registry, body: SessionCreate | None = None):
+    """Open a live session (world and viewer up); `start: true` also starts it. Returns the participant link."""
+    body = body or SessionCreate()
+    entry, token = sessions.create(body.scenario, body.seed, body.person_present)
+    if body.start:
+        entry.live.start()
+    return SessionCreated(
+        id=entry.id, scenario=entry.scenario, status=entry.live.status(), **_link(request, entry, token)
+    )
+
+
+@router.get("/sessions", response_model=list[SessionStatus], tags=["sessions"])
+def list_sessions(who: Experimenter, sessions: Registry):
+    return [_status(e) for e in sessions.list()]
+
+
+@router.get("/sessions/{session_id}", response_model=SessionStatus, tags=["sessions"])
+def get_session(who: Caller, entry: Entry):
+    """The session's state: the experimenter's, or its own participant's."""
+    Authenticator.check_session(who, entry.id)
+    return _status(entry)
+
+
+def _control(name: str, doc: str):
+    def control(who: Experimenter, entry: Entry) -> SessionStatus:
+        getattr(entry.live, name)()
+        return _status(entry)
+
+    control.__doc__ = doc
+    control.__name__ = f"{name}_session"
+    router.add_api_route(
+        f"/sessions/{{session_id}}/{name}", control, methods=["POST"], response_model=SessionStatus, tags=["sessions"]
+    )
+
+
+_control("start", "Start stepping the world in real time (or resume a paused session).")
+_control("pause", "Hold the simulation; the viewer stays up.")
+_control("resume", "Continue a paused session.")
+_control("stop", "End the session: its world and viewer are closed. Its status stays readable.")
+
+
+@router.post("/sessions/{session_id}/participant-link", response_model=ParticipantLink, tags=["sessions"])
+def new_participant_link(request: Request, who: Experimenter, entry: Entry, sessions: Registry):
+    """A new participant token for the session; the previous link stops working."""
+    token = sessions.new_token(entry.id)
+    return ParticipantLink(id=entry.id, **_link(request, entry, token))
+
+
+@router.post(
+    "/sessions/{session_id}/inputs",
+    response_model=InputAccepted,
+    status_code=status.HTTP_202_ACCEPTED,
+    tags=["inputs"],
+)
+def post_input(who: Caller, entry: Entry, event: Annotated[InputIn, Body()]):
+    """One human input (grab, drag, release, show_card, hide_card, press, presence), for the session thread."""
+    Authenticator.check_session(who, entry.id, participant_only=True)
+    return InputAccepted(queued=_submit(entry, event.to_input()), kind=event.kind)
+
+
+def _submit(entry: SessionEntry, event) -> bool:
+    live = entry.live
+    if not live.alive:
+        raise SessionStateError(f"session {entry.id} is {live.state}: it takes no inputs")
+    live.check_input(event)
+    if not live.submit(event):
+        if event.kind == "drag":  # dropped: a newer drag supersedes it, so this is not an error
+            return False
+        raise QueueFullError(f"session {entry.id}: too many inputs queued; slow down")
+    return True
+
+
+@router.websocket("/sessions/{session_id}/inputs/ws")
+async def inputs_socket(websocket: WebSocket, session_id: str):
+    """Inputs as JSON text messages, one per message; each is answered {"accepted", "status", "detail"}."""
+    app = websocket.app
+    try:
+        who: Principal = app.state.auth.identify(presented_token(websocket))
+        entry = app.state.registry.get(session_id)
+        Authenticator.check_session(who, session_id, participant_only=True)
+    except AuthError as exc:
+        return await deny(websocket, exc.status, exc.detail)
+    except SessionNotFoundError as exc:
+        return await deny(websocket, 404, str(exc))
+    if not origin_allowed(websocket, app.state.settings.allowed_origins):
+        return await deny(websocket, 403, "origin not allowed")
+    await websocket.accept()
+    while True:
+        message = await websocket.receive()
+        if message["type"] == "websocket.disconnect":
+            return
+        reply = _ws_reply(entry, message.get("text") if message.get("text") is not None else message.get("bytes"))
+        await websocket.send_text(json.dumps(reply))
+
+
+def _ws_reply(entry: SessionEntry, raw) -> dict:
+    if raw is None or len(raw) > WS_MAX_MESSAGE:
+        return {"accepted": False, "status": 422, "detail": f"send one JSON input of at most {WS_MAX_MESSAGE} bytes"}
+    try:
+        event = _input_adapter.validate_json(raw).to_input()
+        return {"accepted": _submit(entry, event), "status": 202, "kind": event.kind}
+    except ValidationError as exc:
+        return {"accepted": False, "status": 422, "detail": clean_errors(exc.errors(include_input=False))}
+    except InvalidInputError as exc:
+        return {"accepted": False, "status": 422, "detail": str(exc)}
+    except SessionStateError as exc:
+        return {"accepted": False, "status": 409, "detail": str(exc)}
+    except QueueFullError as exc:
+        return {"accepted": False, "status": 429, "detail": str(exc)}

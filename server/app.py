@@ -1,0 +1,116 @@
+"""create_app(settings): the one composition root of the studio's server.
+
+Nothing happens at import: the experimenter token, the session registry, its threads and viser servers
+are made in the lifespan (or on demand) and stopped with it. Routes are thin: the sessions API here, the
+viewer page and relay in `server.relay`. Every error leaves as a clear 4xx JSON `{"detail": ...}`;
+bad input never reaches the physics and never echoes back (a NaN in the echo would make it a 500).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import Callable
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from server.api_routes import router as api_router
+from server.auth import Authenticator, AuthError
+from server.errors import QueueFullError, SessionLimitError, SessionStartError, SessionStateError
+from server.relay import router as viewer_router
+from server.schemas import API_VERSION, clean_errors
+from server.sessions import SessionNotFoundError, SessionRegistry
+from server.settings import Settings, experimenter_token, get_settings
+from sim.errors import SimError
+
+log = logging.getLogger(__name__)
+
+
+def create_app(
+    settings: Settings | None = None,
+    *,
+    registry: SessionRegistry | None = None,
+    demo_scenario: str | None = None,
+    on_ready: Callable[[FastAPI], None] | None = None,
+) -> FastAPI:
+    """The FastAPI app. `demo_scenario`: open and start one session at startup (`app.state.demo`)."""
+    settings = settings or get_settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        token, generated = experimenter_token(settings)
+        if generated:
+            print(f"New experimenter token (stored in {settings.data_dir / 'experimenter_token'}): {token}")
+        sessions = registry or SessionRegistry(
+            max_live=settings.max_live_sessions,
+            viewer_port_start=settings.viser_port_start,
+            queue_size=settings.input_queue_size,
+        )
+        app.state.settings = settings
+        app.state.registry = sessions
+        app.state.auth = Authenticator(token, sessions.session_of_token)
+        app.state.experimenter_token = token
+        app.state.demo = None
+        try:
+            if demo_scenario is not None:
+                entry, participant_token = await asyncio.to_thread(sessions.create, demo_scenario)
+                entry.live.start()
+                app.state.demo = (entry, participant_token)
+            if on_ready is not None:
+                on_ready(app)
+            yield
+        finally:
+            await asyncio.to_thread(sessions.close_all)
+
+    app = FastAPI(
+        title="Dyad Studio",
+        version=API_VERSION,
+        description="Live human-robot interaction sessions: experimenters run them, participants act in them.",
+        lifespan=lifespan,
+    )
+    app.dependency_overrides[get_settings] = lambda: settings
+    _install_error_handlers(app)
+    app.include_router(api_router)
+    app.include_router(viewer_router)
+    return app
+
+
+def _install_error_handlers(app: FastAPI) -> None:
+    def problem(status: int, detail, headers: dict[str, str] | None = None) -> JSONResponse:
+        return JSONResponse({"detail": detail}, status_code=status, headers=headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def _(request: Request, exc: RequestValidationError):
+        return problem(422, clean_errors(exc.errors()))
+
+    @app.exception_handler(AuthError)
+    async def _(request: Request, exc: AuthError):
+        return problem(exc.status, exc.detail, {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None)
+
+    @app.exception_handler(SessionNotFoundError)
+    async def _(request: Request, exc: SessionNotFoundError):
+        return problem(404, str(exc))
+
+    @app.exception_handler(SimError)
+    async def _(request: Request, exc: SimError):
+        return problem(422, str(exc))
+
+    @app.exception_handler(SessionStateError)
+    async def _(request: Request, exc: SessionStateError):
+        return problem(409, str(exc))
+
+    @app.exception_handler(SessionLimitError)
+    async def _(request: Request, exc: SessionLimitError):
+        return problem(409, str(exc))
+
+    @app.exception_handler(QueueFullError)
+    async def _(request: Request, exc: QueueFullError):
+        return problem(429, str(exc), {"Retry-After": "1"})
+
+    @app.exception_handler(SessionStartError)
+    async def _(request: Request, exc: SessionStartError):
+        log.error("%s", exc)
+        return problem(503, str(exc))

@@ -1,0 +1,75 @@
+"""InputQueue: the thread-safe, bounded hand-over of human inputs from viser and HTTP to a session thread.
+
+A flood (a client sending thousands of drags) must neither grow memory nor stall the loop, yet a press,
+a grab or a release must never be lost. So only `Drag` events are droppable: when the queue is full the
+oldest queued drag goes first (a newer target supersedes it anyway). Other events are always accepted up
+to a hard cap of twice the size, beyond which `put` refuses them (the API answers 429) rather than
+dropping them silently.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+
+from sim.inputs import Drag, HumanInput
+
+
+class InputQueue:
+    def __init__(self, maxsize: int = 256):
+        if maxsize < 1:
+            raise ValueError(f"maxsize must be at least 1, got {maxsize}")
+        self.maxsize = maxsize
+        self._items: deque[HumanInput] = deque()
+        self._lock = threading.Lock()
+        self.dropped = 0  # drags dropped because the queue was full
+        self.refused = 0  # other events refused at the hard cap
+        self.coalesced = 0  # queued drags skipped because a newer drag followed them
+
+    def put(self, event: HumanInput) -> bool:
+        """Queue one event from any thread; False when it was refused or dropped (and counted)."""
+        with self._lock:
+            if len(self._items) >= self.maxsize:
+                if self._drop_oldest_drag():
+                    pass
+                elif isinstance(event, Drag):
+                    self.dropped += 1
+                    return False
+                elif len(self._items) >= 2 * self.maxsize:
+                    self.refused += 1
+                    return False
+            self._items.append(event)
+            return True
+
+    def take(self) -> list[HumanInput]:
+        """The inputs for one control step: the oldest event, where a run of drags counts as its last one.
+
+        One event per step keeps inputs whose validity depends on an earlier one (a drag after a grab)
+        in separate steps, and makes a rejected input attributable.
+        """
+        with self._lock:
+            if not self._items:
+                return []
+            event = self._items.popleft()
+            while isinstance(event, Drag) and self._items and isinstance(self._items[0], Drag):
+                event = self._items.popleft()
+                self.coalesced += 1
+            return [event]
+
+    def clear(self) -> int:
+        with self._lock:
+            n = len(self._items)
+            self._items.clear()
+            return n
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._items)
+
+    def _drop_oldest_drag(self) -> bool:
+        for i, queued in enumerate(self._items):
+            if isinstance(queued, Drag):
+                del self._items[i]
+                self.dropped += 1
+                return True
+        return False

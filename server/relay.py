@@ -1,0 +1,177 @@
+"""The viewer page and its websocket relay: participants reach a session's viser server only through here.
+
+`viewer_page` is viser's own single-file client (from the installed package) with one script added in
+front of it that points the client's websocket (`?websocket=`) at this app's relay for the session,
+carrying the page's token. `relay` then pumps frames both ways between the browser and the session's
+viser server on 127.0.0.1, after the app has checked the token and the Origin.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+from functools import lru_cache
+from pathlib import Path
+from urllib.parse import urlsplit
+
+from fastapi import APIRouter, Request
+from fastapi.responses import HTMLResponse
+from starlette.responses import JSONResponse
+from starlette.websockets import WebSocket, WebSocketDisconnect
+
+log = logging.getLogger(__name__)
+
+# Runs before viser's client reads the URL: always (re)sets `websocket` to this session's relay, so a
+# link cannot point a participant's client at some other server.
+_POINT_AT_RELAY = """<script>
+(function () {
+  var url = new URL(window.location.href), params = url.searchParams;
+  var ws = (url.protocol === "https:" ? "wss://" : "ws://") + url.host + %s
+    + "?token=" + encodeURIComponent(params.get("token") || "");
+  params.set("websocket", ws);
+  window.history.replaceState(null, "", url.pathname + "?" + params.toString());
+})();
+</script>"""
+
+
+@lru_cache(maxsize=1)
+def viser_client_html() -> str:
+    import viser
+
+    path = Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
+    if not path.exists():
+        raise FileNotFoundError(f"viser's built client is missing at {path}; reinstall viser")
+    return path.read_text(encoding="utf-8")
+
+
+def viewer_page(session_id: str) -> str:
+    html = viser_client_html()
+    script = _POINT_AT_RELAY % json.dumps(f"/s/{session_id}/ws")
+    head = html.find("<head>")
+    if head < 0:
+        return script + html
+    at = head + len("<head>")
+    return html[:at] + script + html[at:]
+
+
+def origin_allowed(websocket: WebSocket, allowed_origins: list[str]) -> bool:
+    """A browser always sends Origin: it must be this app's own host or a configured origin.
+
+    Clients that are not browsers send none; they are judged by their token alone.
+    """
+    origin = websocket.headers.get("origin")
+    if origin is None:
+        return True
+    if origin.rstrip("/") in {o.rstrip("/") for o in allowed_origins}:
+        return True
+    host = websocket.headers.get("host", "")
+    return bool(host) and urlsplit(origin).netloc == host
+
+
+async def deny(websocket: WebSocket, status: int, detail: str) -> None:
+    """Refuse a websocket handshake with an HTTP status (403 close where the server lacks denial responses)."""
+    if "websocket.http.response" in websocket.scope.get("extensions", {}):
+        await websocket.send_denial_response(JSONResponse({"detail": detail}, status_code=status))
+    else:
+        await websocket.close(code=1008, reason=detail[:120])
+
+
+async def relay(websocket: WebSocket, port: int) -> None:
+    """Connect to the viser server on 127.0.0.1:port with the browser's subprotocol, then pump frames."""
+    from websockets import Subprotocol
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import WebSocketException
+
+    offered = websocket.scope.get("subprotocols") or []
+    try:
+        upstream = await connect(
+            f"ws://127.0.0.1:{port}",
+            subprotocols=[Subprotocol(p) for p in offered] or None,
+            max_size=None,
+            compression=None,
+            open_timeout=5,
+        )
+    except (OSError, TimeoutError, WebSocketException) as exc:
+        log.warning("viewer relay: cannot reach viser on port %s: %s", port, exc)
+        await deny(websocket, 503, "the session's viewer is not reachable")
+        return
+    await websocket.accept(subprotocol=upstream.subprotocol)
+
+    async def to_viser() -> None:
+        while True:
+            message = await websocket.receive()
+            if message["type"] == "websocket.disconnect":
+                return
+            data = message.get("bytes")
+            await upstream.send(data if data is not None else message.get("text", ""))
+
+    async def to_browser() -> None:
+        async for data in upstream:
+            if isinstance(data, bytes):
+                await websocket.send_bytes(data)
+            else:
+                await websocket.send_text(data)
+
+    tasks = [asyncio.create_task(to_viser()), asyncio.create_task(to_browser())]
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for task in tasks:
+            task.cancel()
+        for task in tasks:
+            with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect, Exception):
+                await task
+        code = upstream.close_code or 1001
+        reason = upstream.close_reason or ""
+        await upstream.close()
+        with contextlib.suppress(RuntimeError, WebSocketDisconnect, Exception):
+            await websocket.close(code=code if code != 1006 else 1001, reason=reason)
+
+
+# -- routes ---------------------------------------------------------------------------------------------
+router = APIRouter(include_in_schema=False)
+
+
+def _admit(conn, session_id: str):
+    """The session entry if the connection's token may watch it: experimenter or its own participant."""
+    from server.auth import Authenticator, presented_token
+
+    who = conn.app.state.auth.identify(presented_token(conn))
+    entry = conn.app.state.registry.get(session_id)
+    Authenticator.check_session(who, session_id)
+    return entry
+
+
+@router.get("/s/{session_id}", response_class=HTMLResponse)
+def viewer(request: Request, session_id: str):
+    """The participant's (or a watching experimenter's) 3D view of a live session."""
+    entry = _admit(request, session_id)
+    if not entry.live.alive:
+        return HTMLResponse(_ENDED, status_code=410, headers=_PAGE_HEADERS)
+    return HTMLResponse(viewer_page(session_id), headers=_PAGE_HEADERS)
+
+
+@router.websocket("/s/{session_id}/ws")
+async def viewer_socket(websocket: WebSocket, session_id: str):
+    from server.auth import AuthError
+    from server.sessions import SessionNotFoundError
+
+    try:
+        entry = _admit(websocket, session_id)
+    except AuthError as exc:
+        return await deny(websocket, exc.status, exc.detail)
+    except SessionNotFoundError as exc:
+        return await deny(websocket, 404, str(exc))
+    if not origin_allowed(websocket, websocket.app.state.settings.allowed_origins):
+        return await deny(websocket, 403, "origin not allowed")
+    port = entry.live.viewer_port
+    if not entry.live.alive or port is None:
+        return await deny(websocket, 410, f"session {session_id} has ended")
+    await relay(websocket, port)
+
+
+# The token is in the page's URL: keep it out of other sites' Referer headers and out of caches.
+_PAGE_HEADERS = {"Cache-Control": "no-store", "Referrer-Policy": "no-referrer", "X-Frame-Options": "DENY"}
+_ENDED = "<!doctype html><title>Session ended</title><p>This session has ended. Thank you for taking part.</p>"

@@ -1,0 +1,149 @@
+"""The HTTP wire formats: pydantic models of requests and responses, one module (versioned by the API path).
+
+Human inputs are a discriminated union on `kind`, mirroring `sim.inputs`; floats refuse NaN and
+infinity (`allow_inf_nan=False`), so they never reach the physics. `to_input()` turns a validated model
+into the sim's own dataclass.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StrictBool
+
+from sim.inputs import Drag, Grab, HideCard, HumanInput, Presence, Press, Release, ShowCard
+
+Finite = Annotated[float, Field(allow_inf_nan=False, ge=-1e6, le=1e6)]
+Vec3 = tuple[Finite, Finite, Finite]
+Name = Annotated[str, Field(min_length=1, max_length=64)]
+SESSION_ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
+API_VERSION = "1"
+
+
+class _Input(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class GrabIn(_Input):
+    """Take hold of `body` at `point` and pull it towards `target` (world frame, m)."""
+
+    kind: Literal["grab"]
+    body: Name
+    point: Vec3
+    target: Vec3
+
+    def to_input(self) -> HumanInput:
+        return Grab(self.body, self.point, self.target)
+
+
+class DragIn(_Input):
+    kind: Literal["drag"]
+    target: Vec3
+
+    def to_input(self) -> HumanInput:
+        return Drag(self.target)
+
+
+class ReleaseIn(_Input):
+    kind: Literal["release"]
+
+    def to_input(self) -> HumanInput:
+        return Release()
+
+
+class ShowCardIn(_Input):
+    kind: Literal["show_card"]
+    colour: Name = "white"
+
+    def to_input(self) -> HumanInput:
+        return ShowCard(self.colour)
+
+
+class HideCardIn(_Input):
+    kind: Literal["hide_card"]
+
+    def to_input(self) -> HumanInput:
+        return HideCard()
+
+
+class PressIn(_Input):
+    kind: Literal["press"]
+    button: Name
+
+    def to_input(self) -> HumanInput:
+        return Press(self.button)
+
+
+class PresenceIn(_Input):
+    kind: Literal["presence"]
+    present: StrictBool
+
+    def to_input(self) -> HumanInput:
+        return Presence(self.present)
+
+
+InputIn = Annotated[
+    GrabIn | DragIn | ReleaseIn | ShowCardIn | HideCardIn | PressIn | PresenceIn,
+    Field(discriminator="kind"),
+]
+
+
+class InputAccepted(BaseModel):
+    queued: bool
+    kind: str
+
+
+class SessionCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    scenario: Name = "katana_pick_place"
+    seed: int = Field(0, ge=0, le=2**32 - 1)
+    person_present: StrictBool | None = None  # None: the scenario's default
+    start: StrictBool = False  # start stepping at once
+
+
+class SessionCreated(BaseModel):
+    id: str
+    scenario: str
+    participant_token: str
+    participant_url: str  # absolute, as seen by this request
+    participant_path: str  # relative: /s/{id}?token=...
+    status: dict[str, Any]
+
+
+class ParticipantLink(BaseModel):
+    id: str
+    participant_token: str
+    participant_url: str
+    participant_path: str
+
+
+class SessionStatus(BaseModel):
+    id: str
+    scenario: str
+    seed: int
+    created_at: float  # unix time [s]
+    status: dict[str, Any]
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    version: str
+    live_sessions: int
+
+
+class Problem(BaseModel):
+    detail: Any
+
+
+def clean_errors(errors) -> list[dict]:
+    """Validation errors without the offending input or its context: never echo what was sent (a NaN
+    in the echo cannot be encoded as JSON, which turned FastAPI's default 422 into a 500)."""
+    return [
+        {
+            "loc": [p if isinstance(p, int | str) else str(p) for p in e.get("loc", ())],
+            "msg": e.get("msg", ""),
+            "type": e.get("type", ""),
+        }
+        for e in errors
+    ]

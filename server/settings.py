@@ -1,0 +1,67 @@
+"""Server settings: typed, with defaults, from `DYAD_*` environment variables (pydantic-settings).
+
+`get_settings()` is the one place the app reads them; tests pass their own `Settings` to `create_app`
+or override `get_settings`. The experimenter token, when not configured, is generated on first start
+and kept in the data folder so that it survives restarts.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field, SecretStr, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+TOKEN_FILE = "experimenter_token"
+TOKEN_BYTES = 32  # 256 bits from `secrets`
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="DYAD_", extra="ignore")
+
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=0, le=65535)
+    data_dir: Path = Path("data")
+    database_url: str | None = None  # default: sqlite:///<data_dir>/dyad.db
+    experimenter_token: SecretStr | None = None
+    # Origins (scheme://host[:port]) whose pages may open the viewer websocket, besides the app's own host.
+    allowed_origins: list[str] = Field(default_factory=list)
+    public_url: str | None = None  # how participants reach the app (for printed links), e.g. https://lab.example
+    viser_port_start: int = Field(8100, ge=0, le=65535)  # each live session's viser server takes the next free port
+    max_live_sessions: int = Field(4, ge=1, le=64)  # a session steps a world in real time on a shared CPU
+    input_queue_size: int = Field(256, ge=8, le=100_000)
+
+    @model_validator(mode="after")
+    def _default_database(self) -> Settings:
+        if self.database_url is None:
+            self.database_url = f"sqlite:///{self.data_dir / 'dyad.db'}"
+        return self
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()
+
+
+def experimenter_token(settings: Settings) -> tuple[str, bool]:
+    """The experimenter token and whether it was generated just now.
+
+    Configured (`DYAD_EXPERIMENTER_TOKEN`) wins; else the one stored in `<data_dir>/experimenter_token`;
+    else a new one is generated, stored there (mode 0600) and reported as new so the caller prints it once.
+    """
+    if settings.experimenter_token is not None and settings.experimenter_token.get_secret_value():
+        return settings.experimenter_token.get_secret_value(), False
+    path = settings.data_dir / TOKEN_FILE
+    if path.exists():
+        token = path.read_text().strip()
+        if token:
+            return token, False
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    token = secrets.token_urlsafe(TOKEN_BYTES)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(token + "\n")
+    return token, True

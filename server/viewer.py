@@ -1,0 +1,281 @@
+"""SceneViewer: mirrors a World into a viser server and turns what the participant does there into inputs.
+
+Static geoms are sent once; moving bodies are a few batched mesh nodes whose instance poses are updated
+in one `server.atomic()` block and flushed (`publish`, 30 Hz from the session thread). Bodies parked
+below the floor (the absent avatar, the hidden card) are drawn at scale 0. Shadows and the environment
+map are off: software WebGL renders them at 0.4 fps (platform-notes).
+
+Every viser callback is `async def` and only calls `submit(event)`: the session thread alone owns the
+world. The server binds 127.0.0.1; participants reach it only through the app's token-checked relay.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import io
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from server.scene_batches import BatchPoser, GeomBatch, batch_geoms, stack_poses
+from sim.geometry import GeomSpec, Pose
+from sim.inputs import Drag, Grab, HideCard, HumanInput, Presence, Press, Release, ShowCard
+
+HIDDEN_BELOW = -5.0  # [m]: bodies parked lower than this are not drawn
+CARD_SECONDS = 3.0  # how long "Show white card" holds the card up [s]
+
+
+@dataclass(frozen=True)
+class CameraView:
+    """The viewer's initial camera, in world coordinates; fov is vertical [rad] (as viser's)."""
+
+    position: tuple[float, float, float]
+    look_at: tuple[float, float, float]
+    fov: float = 0.9
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+
+
+# From the participant's side of the table, a little to the robot's right, so the avatar (the person
+# themselves, across the table) does not block the view.
+CAMERAS = {
+    "katana": CameraView(position=(1.2, -1.43, 1.61), look_at=(0.44, 0.2, 0.86), fov=0.9),
+    "dexter": CameraView(position=(2.95, -1.75, 2.3), look_at=(0.75, 0.05, 1.3), fov=0.9),
+}
+
+
+@dataclass(frozen=True)
+class SceneDescription:
+    """What the viewer needs of a world, read once at construction."""
+
+    robot: str
+    geoms: tuple[GeomSpec, ...]
+    static_bodies: frozenset[str]  # welded to the world: sent once
+    grabbable: frozenset[str]  # robot links and free objects a person may take hold of
+    buttons: tuple[str, ...]
+    present: bool  # the person's presence at the start
+    camera: CameraView
+    poses: tuple[Pose, ...]  # every body with geoms, at the start
+
+
+@dataclass
+class _Node:
+    handle: object  # viser BatchedMeshHandle
+    poser: BatchPoser
+    hidden: np.ndarray  # per instance: drawn at scale 0
+
+
+def describe(world) -> SceneDescription:
+    """The SceneDescription of a reset `sim.world.World` (call from the thread that owns it)."""
+    from sim.world import BUTTONS
+
+    m = world.model
+    static = {m.body(b).name or "world" for b in range(m.nbody) if m.body_weldid[b] == 0 and m.body_mocapid[b] < 0}
+    robot = world.scenario.robot
+    return SceneDescription(
+        robot=robot,
+        geoms=tuple(world.geometry()),
+        static_bodies=frozenset(static),
+        grabbable=frozenset(world.index.grabbable) - frozenset(static),
+        buttons=BUTTONS[robot],
+        present=bool(world.person.present),
+        camera=CAMERAS[robot],
+        poses=tuple(world.poses()),
+    )
+
+
+class SceneViewer:
+    def __init__(
+        self,
+        scene: SceneDescription,
+        submit: Callable[[HumanInput], object],
+        port: int = 8100,
+        host: str = "127.0.0.1",
+        label: str = "Dyad Studio",
+    ):
+        import viser
+
+        self.scene = scene
+        self._submit = submit
+        # viser prints a banner with its own URL even when not verbose; that URL bypasses the app's
+        # token check (and is unreachable off this machine), so keep it off the operator's console.
+        with contextlib.redirect_stdout(io.StringIO()):
+            self.server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+        self.port = self.server.get_port()
+        self._lock = threading.Lock()  # publish and set_status may come from different threads
+        self._dragging: int | None = None  # the client holding something; others cannot grab meanwhile
+        self._card_timer: asyncio.TimerHandle | None = None
+        self._moving: list[_Node] = []
+        self._body_order: list[str] = []
+        try:
+            self._configure()
+            self._add_nodes(scene.poses)
+            self._add_gui()
+        except Exception:
+            self.server.stop()  # its thread and port must not outlive a failed viewer
+            raise
+
+    # -- scene ----------------------------------------------------------------------------------------
+    def _configure(self) -> None:
+        s, cam = self.server, self.scene.camera
+        s.scene.set_up_direction("+z")
+        # Our own lights, no shadows and no environment map: software WebGL renders those at 0.4 fps,
+        # and viser's default lights without the map wash the colours out.
+        s.scene.configure_default_lights(enabled=False, cast_shadow=False)
+        s.scene.configure_environment_map(hdri=None)
+        s.scene.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255), ground_color=(80, 72, 64), intensity=1.4)
+        s.scene.add_light_directional("/lights/key", intensity=1.6, position=(1.5, -1.0, 3.0))
+        s.gui.configure_theme(control_layout="floating", show_share_button=False, brand_color=(40, 90, 160))
+        s.initial_camera.up = cam.up
+        s.initial_camera.fov = cam.fov
+        s.initial_camera.position = cam.position
+        s.initial_camera.look_at = cam.look_at
+
+    def _add_nodes(self, poses: list[Pose]) -> None:
+        """Static geoms once, placed; moving ones as batches (grabbable ones draggable) for `publish`."""
+        names, body_pos, body_quat = stack_poses(poses)
+        self._body_order = names
+        static = [g for g in self.scene.geoms if g.body in self.scene.static_bodies]
+        moving = [g for g in self.scene.geoms if g.body not in self.scene.static_bodies]
+        groups = {
+            "static": static,
+            "grabbable": [g for g in moving if g.body in self.scene.grabbable],
+            "other": [g for g in moving if g.body not in self.scene.grabbable],
+        }
+        for role, geoms in groups.items():
+            for mesh, batch in batch_geoms(geoms).items():
+                poser = BatchPoser(batch, names)
+                handle = self._add_batch(f"/{role}/{mesh}", batch, poser, body_pos, body_quat)
+                if role == "grabbable":
+                    self._make_draggable(handle, list(batch.bodies))
+                if role != "static":
+                    self._moving.append(_Node(handle, poser, np.zeros(len(batch), dtype=bool)))
+
+    def _add_batch(self, name, batch: GeomBatch, poser: BatchPoser, body_pos, body_quat):
+        pos, quat = poser.poses(body_pos, body_quat)
+        rgba = np.array(batch.rgba)
+        vertices, faces = _unit_mesh(batch.mesh)
+        opacities = rgba[:, 3].astype(np.float32) if np.any(rgba[:, 3] < 1.0) else None
+        hidden = body_pos[poser.body_index, 2] < HIDDEN_BELOW
+        return self.server.scene.add_batched_meshes_simple(
+            name,
+            vertices,
+            faces,
+            batched_wxyzs=quat,
+            batched_positions=pos,
+            batched_scales=np.where(hidden[:, None], 0.0, poser.scale),
+            batched_colors=batch.colours(),
+            batched_opacities=opacities,
+            opacity=1.0 if opacities is not None else None,
+            cast_shadow=False,
+            receive_shadow=False,
+            lod="off",
+        )
+
+    def _make_draggable(self, handle, bodies: list[str]) -> None:
+        @handle.on_drag
+        async def _(event) -> None:
+            self._on_drag(event, bodies)
+
+    def publish(self, poses: list[Pose]) -> None:
+        """Send the moving bodies' current poses (from the session thread, ~30 Hz)."""
+        names, body_pos, body_quat = stack_poses(poses)
+        if names != self._body_order:
+            raise ValueError("the world's bodies changed; a new scene needs a new SceneViewer")
+        hidden_body = body_pos[:, 2] < HIDDEN_BELOW
+        with self._lock, self.server.atomic():
+            for node in self._moving:
+                pos, quat = node.poser.poses(body_pos, body_quat)
+                node.handle.batched_positions = pos.astype(np.float32)
+                node.handle.batched_wxyzs = quat.astype(np.float32)
+                hidden = hidden_body[node.poser.body_index]
+                if not np.array_equal(hidden, node.hidden):  # the card or the person came or went
+                    node.handle.batched_scales = np.where(hidden[:, None], 0.0, node.poser.scale).astype(np.float32)
+                    node.hidden = hidden
+        self.server.flush()
+
+    # -- panels ---------------------------------------------------------------------------------------
+    def _add_gui(self) -> None:
+        gui = self.server.gui
+        self._status = gui.add_markdown("**Connecting to the robot…**")
+        with gui.add_folder("Your hands"):
+            gui.add_markdown("Drag the robot's arm or an object with the mouse to move it.")
+            show = gui.add_button(
+                "Show white card", hint=f"Hold the white card up to the robot's camera for {CARD_SECONDS:g} s"
+            )
+            hold = gui.add_checkbox("Keep the card up", False, hint="Hold the white card up until you untick this")
+            if "gripper" in self.scene.buttons:
+                gripper = gui.add_button("Open gripper", hint="Press the button on the robot's gripper")
+
+                @gripper.on_click
+                async def _(event) -> None:
+                    self._submit(Press("gripper"))
+
+            presence = gui.add_checkbox(
+                "I'm at the table", self.scene.present, hint="Step up to or away from the table"
+            )
+
+        @show.on_click
+        async def _(event) -> None:
+            self._submit(ShowCard("white"))
+            if self._card_timer is not None:
+                self._card_timer.cancel()
+            loop = asyncio.get_running_loop()
+            self._card_timer = loop.call_later(CARD_SECONDS, self._end_card, hold)
+
+        @hold.on_update
+        async def _(event) -> None:
+            self._submit(ShowCard("white") if hold.value else HideCard())
+
+        @presence.on_update
+        async def _(event) -> None:
+            self._submit(Presence(bool(presence.value)))
+
+    def _end_card(self, hold) -> None:
+        self._card_timer = None
+        if not hold.value:
+            self._submit(HideCard())
+
+    def set_status(self, text: str) -> None:
+        """Markdown for the status panel: what the robot is doing, the episode and round."""
+        with self._lock:
+            if self._status.content != text:
+                self._status.content = text
+
+    # -- interaction ----------------------------------------------------------------------------------
+    def _on_drag(self, event, bodies: list[str]) -> None:
+        """A mesh drag from the browser: start → Grab, update → Drag, end → Release (one client at a time)."""
+        if event.phase == "start":
+            if self._dragging is not None or event.instance_index is None:
+                return
+            self._dragging = event.client_id
+            self._submit(Grab(bodies[event.instance_index], tuple(event.start_position), tuple(event.end_position)))
+        elif event.client_id == self._dragging:
+            if event.phase == "update":
+                self._submit(Drag(tuple(event.end_position)))
+            elif event.phase == "end":
+                self._dragging = None
+                self._submit(Release())
+
+    @property
+    def client_count(self) -> int:
+        return len(self.server.get_clients())
+
+    def close(self) -> None:
+        self.server.stop()
+
+
+def _unit_mesh(mesh: str) -> tuple[np.ndarray, np.ndarray]:
+    import trimesh
+
+    if mesh == "sphere":
+        m = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+    elif mesh == "cylinder":
+        m = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=24)
+    elif mesh == "box":
+        m = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    else:
+        raise ValueError(f"unknown unit mesh {mesh!r}; meshes: sphere, cylinder, box")
+    return np.asarray(m.vertices, dtype=np.float32), np.asarray(m.faces, dtype=np.uint32)
