@@ -6,13 +6,14 @@ Object placements are (x, y) on the scene's table in the world frame [m]; z foll
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from sim.errors import InvalidInputError, UnknownScenarioError
 from sim.models import props
 from sim.models.dexter import dexter_xml
+from sim.models.katana import REST as KATANA_REST
 from sim.models.katana import katana_xml
 from sim.scene import SceneXml, build_scene
 
@@ -55,6 +56,7 @@ class Scenario:
     person_present: bool  # default presence at reset
     default_placement: Callable[[np.random.Generator], dict[str, tuple[float, float]]]
     robot_base: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the robot root's position in the world [m]
+    home: Mapping[str, tuple[float, ...]] = field(default_factory=dict)  # joint targets at reset, per group
 
     def placement(
         self, rng: np.random.Generator, overrides: Mapping[str, tuple[float, float]] | None = None
@@ -198,6 +200,8 @@ SCENARIOS: dict[str, Scenario] = {
         person_present=True,
         default_placement=_cans_in_storage,
         robot_base=(0.0, 0.0, KATANA_TABLE_TOP + KATANA_PEDESTAL),
+        # At rest, folded up with the gripper open: where seed 002's reactive behaviour keeps the arm.
+        home={"arm": KATANA_REST, "gripper": (0.30,)},
     ),
 }
 

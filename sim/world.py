@@ -89,6 +89,9 @@ class World:
         m, d = self.model, self.data
         self.hand.stop()
         mujoco.mj_resetData(m, d)
+        for gname, values in spec.home.items():  # the robot starts in its home pose, servos holding it
+            d.qpos[self.index.groups[gname].qpos] = values
+        _satisfy_joint_couplings(m, d)
         for name, (x, y) in placed.items():
             adr = self.index.free_qpos[name]
             d.qpos[adr : adr + 3] = (x, y, spec.table_top + spec.objects[name].half_height + 0.001)
@@ -363,6 +366,16 @@ class World:
                 None if held is None else np.array(held),
             )
         mujoco.mj_forward(m, d)
+
+
+def _satisfy_joint_couplings(m: mujoco.MjModel, d: mujoco.MjData) -> None:
+    """Set each coupled joint (mimic finger, distal phalanx) from its driver, so a pose set by hand
+    starts consistent instead of being snapped by the equality constraint."""
+    for e in range(m.neq):
+        if m.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT and m.eq_obj2id[e] >= 0:
+            c = m.eq_data[e]
+            driver = d.qpos[m.jnt_qposadr[m.eq_obj2id[e]]]
+            d.qpos[m.jnt_qposadr[m.eq_obj1id[e]]] = c[0] + c[1] * driver + c[2] * driver**2
 
 
 def _finite3(value, what: str) -> np.ndarray:

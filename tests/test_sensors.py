@@ -65,6 +65,9 @@ def test_camera_images_come_at_the_configured_rate(camera_world):
 
 def _put_can_between_fingers(world):
     m, d = world.model, world.data
+    arm = world.index.groups["arm"]
+    d.qpos[arm.qpos] = 0.0  # gripper pointing up, so the can rests in it
+    d.ctrl[arm.actuators] = 0.0
     site = m.site("katana_ir_centre").id
     mujoco.mj_forward(m, d)
     axis = d.site_xmat[site].reshape(3, 3)[:, 2]
@@ -90,8 +93,8 @@ def test_katana_ir_sees_a_can_between_the_fingers_and_nothing_otherwise(world):
 def test_katana_finger_pads_feel_a_squeezed_can(world):
     world.reset("katana_pick_place", 0)
     _put_can_between_fingers(world)
-    for _ in range(5):
-        obs = world.step({"gripper": [-0.44]})  # close
+    for _ in range(30):
+        obs = world.step({"arm": [0.0] * 5, "gripper": [-0.44]})  # close
     assert obs.finger_force["left_front"] + obs.finger_force["left_rear"] > 0.1
     assert obs.finger_force["right_front"] + obs.finger_force["right_rear"] > 0.1
 
