@@ -91,6 +91,7 @@ def run_protocol(
         world = World(world_config or WorldConfig())
         model_hash = None
         results: dict[str, list[EpisodeResult]] = {}
+        run: dict[str, Any] = {"world": world, "learners": {}, "participants": {}, "out": out}
         learner = None
         total = sum(len(p.episodes) for p in plan)
         bar = _progress(total, progress, protocol.name)
@@ -144,11 +145,12 @@ def run_protocol(
 
                 session = Session(world, learner, person, ps, protocol.scenario, log, FastClock(), seed, on_end)
                 results[ps.code] = session.run()
+                run["learners"][ps.code], run["participants"][ps.code] = learner, person
             db.update_session_status(srow.id, "completed")
             db.set_participant_status(prow.id, "completed")
         bar.close()
+        summary = build_summary(protocol, seed, results, run)
         world.close()
-        summary = build_summary(protocol, seed, results)
         (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
         return summary
     finally:

@@ -21,6 +21,7 @@ from sim.errors import InvalidInputError
 from sim.inputs import Grab, Release
 from sim.world import World
 from studies.checkpoint import Checkpoint
+from studies.judges import make_judge
 from studies.participant import Participant, PersonView
 from studies.schedule import ParticipantSchedule, ScheduledEpisode
 from studies.session_log import SessionLog
@@ -62,6 +63,7 @@ class Session:
         self.stop_requested = threading.Event()
         self.late_steps = 0
         self.dropped_inputs = 0
+        self._obs = None  # the last observation: where a continuing episode picks up
 
     @property
     def finished(self) -> bool:
@@ -77,24 +79,35 @@ class Session:
 
     def run_episode(self) -> EpisodeResult:
         ep: ScheduledEpisode = self.schedule.episodes[self.cursor]
-        placement_by = ep.params.get("placement_by", "world")
-        placement = {p.object: (p.x, p.y) for p in ep.placements} if placement_by == "world" else None
-        obs = self.world.reset(self.scenario, self._episode_rng(self.cursor), placement, ep.person_present)
+        params = dict(ep.params)
+        if params.get("continue_world") and self._obs is not None:
+            obs = self._obs  # the interaction goes on in the same world (seed 002 is one long session)
+            self.world.person.present = ep.person_present
+        else:
+            if self._obs is not None:  # the world's clock restarts: place this episode after the last one
+                self.log.offset += self._obs.time + self.world.config.control_dt
+            placement_by = params.get("placement_by", "world")
+            placement = {p.object: (p.x, p.y) for p in ep.placements} if placement_by == "world" else None
+            obs = self.world.reset(self.scenario, self._episode_rng(self.cursor), placement, ep.person_present)
+            if self._obs is None:
+                self.log.scene()
+        t_start = obs.time
         view = PersonView(self.world)
-        if self.cursor == 0 or not self.results:
-            self.log.scene()
-        start = self.log.offset
-        self.log.event(0.0, "episode_start", ep.phase, ep.index, exploration=ep.exploration)
+        judge = make_judge(params)
+        judge.begin(self.world, params)
+        self.log.event(obs.time, "episode_start", ep.phase, ep.index, exploration=ep.exploration)
         self.participant.begin_episode(ep, view)
-        self.learner.begin_episode(EpisodeInfo(ep.phase, ep.index, ep.exploration, dict(ep.params)), obs)
+        self.learner.begin_episode(EpisodeInfo(ep.phase, ep.index, ep.exploration, params), obs)
         self.clock.start(obs.time)
         done: EpisodeOutcome | None = None
+        verdict: EpisodeOutcome | None = None
+        verdict_at = 0.0
         reason = "learner"
         while done is None:
             if self.stop_requested.is_set():
                 reason = "stopped"
                 break
-            if obs.time >= ep.timeout_s:
+            if obs.time - t_start >= ep.timeout_s:
                 reason = "timeout"
                 break
             inputs = self._valid(self.participant.poll(view), obs.time)
@@ -108,18 +121,26 @@ class Session:
             self.log.tick(obs)
             self.status = view.robot_status = step.status
             done = step.done
+            if verdict is None:
+                verdict = judge.verdict(self.world)
+                verdict_at = obs.time
+            elif obs.time - verdict_at >= judge.linger:  # time for the person's reaction (the card)
+                done = verdict
             if self.on_tick is not None:
                 self.on_tick(self.world, step.status)
             if self.clock.wait_until(obs.time) > 0.005:
                 self.late_steps += 1
+        self._obs = obs
         if done is None:
-            done = EpisodeOutcome(reason, 0.0, False if reason == "timeout" else None)
+            done = verdict or EpisodeOutcome(reason, 0.0, False if reason == "timeout" else None)
         self.learner.end_episode(done)
         self.participant.end_episode(done.outcome)
-        result = EpisodeResult(ep.phase, ep.index, done.outcome, done.reward, done.success, start, obs.time, done.data)
+        start = self.log.offset + t_start
+        result = EpisodeResult(
+            ep.phase, ep.index, done.outcome, done.reward, done.success, start, obs.time - t_start, done.data
+        )
         self.results.append(result)
         self.log.event(obs.time, "episode_end", ep.phase, ep.index, outcome=done.outcome, reward=done.reward)
-        self.log.offset += obs.time + 0.01  # the next episode starts after this one on the session timeline
         self.cursor += 1
         self.log.recorder.flush()
         checkpoint = Checkpoint(self.world.get_state(), self.learner.state_dict(), self.schedule.code, self.cursor)

@@ -69,7 +69,13 @@ class Helper:
         self._plan = iter(())
 
 
-PROFILES: dict[str, Callable[..., object]] = {"naive": Helper}
+def _kinesthetic_teacher(code: str, rng: np.random.Generator, dt: float = 0.01):
+    from studies.teacher import KinestheticTeacher  # it builds on this module's hand-over
+
+    return KinestheticTeacher(code, rng, dt)
+
+
+PROFILES: dict[str, Callable[..., object]] = {"naive": Helper, "kinesthetic_teacher": _kinesthetic_teacher}
 
 
 def make_participant(profile: str, code: str, rng: np.random.Generator, dt: float = 0.01):

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import importlib
 from collections import Counter, defaultdict
-from collections.abc import Callable
 from typing import Any
 
 from studies.protocol import Protocol
@@ -30,11 +30,17 @@ def phase_outcomes(results: dict[str, list[EpisodeResult]]) -> dict[str, dict[st
     return out
 
 
-# protocol name -> key results computed from the episode results (the seeds' learners add theirs).
-KEY_RESULTS: dict[str, Callable[[Protocol, dict[str, list[EpisodeResult]]], dict[str, Any]]] = {}
+# protocol name -> "module:function" computing its key results from the run (imported when used):
+# function(protocol, results, run) -> dict, where `run` holds what the runner kept (e.g. final learners).
+KEY_RESULTS: dict[str, str] = {
+    "pick_and_place": "studies.results_pick_and_place:key_results",
+    "declarative": "studies.results_declarative:key_results",
+}
 
 
-def build_summary(protocol: Protocol, seed: int, results: dict[str, list[EpisodeResult]]) -> dict[str, Any]:
+def build_summary(
+    protocol: Protocol, seed: int, results: dict[str, list[EpisodeResult]], run: dict[str, Any] | None = None
+) -> dict[str, Any]:
     summary = {
         "summary_version": SUMMARY_VERSION,
         "protocol": protocol.name,
@@ -46,5 +52,6 @@ def build_summary(protocol: Protocol, seed: int, results: dict[str, list[Episode
     }
     hook = KEY_RESULTS.get(protocol.name)
     if hook is not None:
-        summary.update(hook(protocol, results))
+        module, function = hook.split(":")
+        summary.update(getattr(importlib.import_module(module), function)(protocol, results, run or {}))
     return summary
