@@ -10,7 +10,10 @@ import numpy as np
 from sim.scene import SceneXml
 
 _FREE = int(mujoco.mjtJoint.mjJNT_FREE)
-RANGE_TOLERANCE = 1e-9  # [rad]: commands beyond a joint range by more than this are refused
+# [rad]: MuJoCo clamps targets to the control range; up to this far beyond it they are accepted (soft joint
+# limits let measured angles overshoot a little, and a controller holding the current angle asks for them),
+# further out they are refused as absurd.
+RANGE_TOLERANCE = 0.05
 
 
 @dataclass(frozen=True)

@@ -51,9 +51,12 @@ class CanDropJudge:
         speed = float(
             np.linalg.norm(world.data.qvel[world.model.jnt_dofadr[world.model.body(self.can).jntadr[0]] :][:3])
         )
+        in_persons_hand = world.hand.grab is not None and world.hand.grab.body == self.can
+        if in_persons_hand:
+            return None  # a hand-over is not a pick: only the robot's lift counts
         if pos[2] > KATANA_TABLE_TOP + 0.05 + 0.06:
             self.lifted = True
-        if not self.lifted or world.hand.grab is not None and world.hand.grab.body == self.can:
+        if not self.lifted:
             return None
         if speed > 0.02 or pos[2] > KATANA_TABLE_TOP + 0.09:
             self.still_since = None

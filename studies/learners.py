@@ -20,7 +20,16 @@ def _scripted(protocol: Protocol, rng: np.random.Generator) -> Learner:
     return ScriptedLearner([dict(w) for w in waypoints], **cfg)
 
 
-LEARNERS: dict[str, Callable[[Protocol, np.random.Generator], Learner]] = {"scripted": _scripted}
+def _cognitive_map(protocol: Protocol, rng: np.random.Generator) -> Learner:
+    from learning.cognitive_map_learner import CognitiveMapLearner
+
+    return CognitiveMapLearner(**dict(protocol.learner.config), rng=rng)
+
+
+LEARNERS: dict[str, Callable[[Protocol, np.random.Generator], Learner]] = {
+    "scripted": _scripted,
+    "cognitive_map": _cognitive_map,
+}
 
 
 def make_learner(protocol: Protocol, rng: np.random.Generator) -> Learner:

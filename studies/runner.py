@@ -9,6 +9,7 @@ up to the last flush and the sessions marked `recovered`.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import sys
 from pathlib import Path
@@ -128,17 +129,19 @@ def run_protocol(
             with SessionRecorder.open(mcap, metadata) as recorder:
                 log = SessionLog(recorder, world, ps.code, protocol.learner.kind, rates or LogRates())
 
-                def on_end(result: EpisodeResult, ckpt: Checkpoint, srow=srow, ps=ps) -> None:
+                def on_end(
+                    result: EpisodeResult, ckpt: Checkpoint, srow=srow, ps=ps, numbers=itertools.count()
+                ) -> None:
                     db.add_episode(
                         srow.id,
-                        result.index,
+                        next(numbers),  # the session's episode number; the phase's is in data
                         result.phase,
                         result.started_at,
                         result.started_at + result.duration,
                         result.outcome,
                         result.reward,
                         result.success,
-                        result.data,
+                        {**result.data, "phase_episode": result.index},
                     )
                     ckpt.save(out / "checkpoints" / f"{study.name}_{ps.code}.npz")
                     bar.update(1)

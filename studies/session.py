@@ -124,8 +124,8 @@ class Session:
             if verdict is None:
                 verdict = judge.verdict(self.world)
                 verdict_at = obs.time
-            elif obs.time - verdict_at >= judge.linger:  # time for the person's reaction (the card)
-                done = verdict
+            elif obs.time - verdict_at >= judge.linger and self._person_idle():
+                done = verdict  # after time for the person's reaction, and once their hands are free
             if self.on_tick is not None:
                 self.on_tick(self.world, step.status)
             if self.clock.wait_until(obs.time) > 0.005:
@@ -147,6 +147,10 @@ class Session:
         if self.on_episode_end is not None:
             self.on_episode_end(result, checkpoint)
         return result
+
+    def _person_idle(self) -> bool:
+        """Neither holding anything nor showing the card: an episode does not end mid-gesture."""
+        return self.world.hand.grab is None and not self.world.person.card_shown
 
     def _valid(self, inputs: list, t: float) -> list:
         """Inputs the world accepts; a bad one is logged and dropped, and the session goes on."""

@@ -32,6 +32,7 @@ PICKUP = (0.40, 0.0)
 CAN_GRASP_Z = 0.80
 ABOVE_BOX_Z = 0.93
 CARD_SECONDS = 1.2
+REST_TCP = (0.42, 0.0, 1.34)  # where the tool is with the Katana at rest (gripper level, pointing out)
 
 
 def gripper_quat(yaw: float, tilt: float = TILT) -> tuple[float, float, float, float]:
@@ -56,19 +57,24 @@ class KinestheticTeacher:
         self._plan: Iterator[list[HumanInput]] = iter(())
         self.corrections = 0  # corrections given in this session
         self.rewards = 0
+        self.history: list[dict] = []  # per episode: {"mode", "corrected", "rewarded"}
+        self._last_drop: dict[str, str | None] = {}  # where each can last landed, as the teacher saw
+        self._episode = {"mode": "", "corrected": False, "rewarded": False}
 
     def begin_episode(self, episode: ScheduledEpisode, view: PersonView) -> None:
         params = dict(episode.params)
-        self._plan = self._episode(params.get("teacher", "watch"), params["can"], params.get("box"), view)
+        self._episode = {"mode": params.get("teacher", "watch"), "corrected": False, "rewarded": False}
+        self._plan = self._run(params.get("teacher", "watch"), params["can"], params.get("box"), view)
 
     def poll(self, view: PersonView) -> list[HumanInput]:
         return next(self._plan, [])
 
     def end_episode(self, outcome: str) -> None:
         self._plan = iter(())
+        self.history.append(dict(self._episode))
 
     # -- the episode ---------------------------------------------------------------------------------
-    def _episode(self, mode: str, can: str, box: str | None, view: PersonView) -> Iterator[list[HumanInput]]:
+    def _run(self, mode: str, can: str, box: str | None, view: PersonView) -> Iterator[list[HumanInput]]:
         yield from self._wait(0.3)
         yield from self._hand_over(can, view)
         if mode == "demonstrate":
@@ -95,14 +101,27 @@ class KinestheticTeacher:
 
     def _guide(self, view: PersonView, tcp_goal, quat) -> Iterator[list[HumanInput]]:
         """Move the held wrist so that the TCP reaches `tcp_goal` with the gripper at `quat`."""
-        R = np.zeros(9)
-        mujoco.mju_quat2Mat(R, np.array(quat))
-        goal = np.asarray(tcp_goal, dtype=float) - R.reshape(3, 3)[:, 2] * TOOL
+        if quat is None:  # holding only a point: the gripper points where it points
+            axis = view.body_axes(WRIST)[:, 2]
+        else:
+            R = np.zeros(9)
+            mujoco.mju_quat2Mat(R, np.array(quat))
+            axis = R.reshape(3, 3)[:, 2]
+        goal = np.asarray(tcp_goal, dtype=float) - axis * TOOL
         start = view.body_position(WRIST)
         n = max(2, int(np.linalg.norm(goal - start) / (HAND_SPEED * self.dt)))
         for s in np.linspace(0.0, 1.0, n)[1:]:
             yield [Drag(tuple(start + (goal - start) * s), quat)]
-        yield from self._wait(0.3)
+        # Then, as a person would, look where the gripper is and nudge the hand until it is there.
+        hand = goal.copy()
+        for _ in range(int(1.0 / self.dt)):
+            tcp = view.body_position(WRIST) + view.body_axes(WRIST)[:, 2] * TOOL
+            error = np.asarray(tcp_goal, dtype=float) - tcp
+            if np.linalg.norm(error) < 0.004:
+                break
+            hand = hand + 0.05 * error
+            yield [Drag(tuple(hand), quat)]
+        yield from self._wait(0.2)
 
     def _take_wrist(self, view: PersonView) -> list[HumanInput]:
         p = view.body_position(WRIST)
@@ -116,42 +135,65 @@ class KinestheticTeacher:
         yield from self._guide(view, (PICKUP[0] - 0.10, PICKUP[1], CAN_GRASP_Z + 0.15), down)
         yield from self._guide(view, (PICKUP[0], PICKUP[1], CAN_GRASP_Z), down)
         yield from self._wait(1.0)  # the grasp reflex closes the gripper on the can
+        self._last_drop[can] = box  # what the teacher has shown is what it now expects
         yield from self._carry_to_box(can, box, view)
 
-    def _carry_to_box(self, can: str, box: str, view: PersonView) -> Iterator[list[HumanInput]]:
+    def _carry_to_box(
+        self, can: str, box: str, view: PersonView, hold_orientation: bool = True
+    ) -> Iterator[list[HumanInput]]:
         here = view.body_position(WRIST)
-        yield from self._guide(view, (here[0] + 0.05, here[1], ABOVE_BOX_Z), gripper_quat(_yaw(here[:2])))
+        hold = (lambda q: q) if hold_orientation else (lambda q: None)
+        yield from self._guide(view, (here[0] + 0.05, here[1], ABOVE_BOX_Z), hold(gripper_quat(_yaw(here[:2]))))
         bx, by = BOXES[box]
-        yield from self._guide(view, (bx, by, ABOVE_BOX_Z), gripper_quat(_yaw((bx, by))))
+        yield from self._guide(view, (bx, by, ABOVE_BOX_Z), hold(gripper_quat(_yaw((bx, by)))))
         yield [Press("gripper")]
         yield from self._wait(0.8)
-        yield [Release()]
         yield from self._reward_if_in(can, box, view, timeout=2.0)
+        # "The robot then waits until the teacher demonstrates how to move from the box to its initial
+        # position" (002 §III): the teacher shows the way back to rest, which closes the loop.
+        here = view.body_position(WRIST)
+        yield from self._guide(
+            view, (here[0] + 0.1, here[1] * 0.5, REST_TCP[2] - 0.1), gripper_quat(_yaw(here[:2]), 0.3)
+        )
+        yield from self._guide(view, REST_TCP, gripper_quat(0.0, 0.0))
+        yield [Release()]
 
     def _teach(self, can: str, box: str, view: PersonView) -> Iterator[list[HumanInput]]:
-        target_side = np.sign(BOXES[box][1])
+        """Reward a drop in `box`; if the robot's last drop of this can went elsewhere, take the arm as
+        it sets off with the can and show it the way. (The seed's teacher grabs the arm mid-way; taking
+        a fast-moving arm brakes it so hard in the simulator that the can is shaken out, so this teacher
+        takes it as the carry begins, which teaches the same transitions out of the grasp.)"""
+        expect_wrong = self._last_drop.get(can) != box
         lifted_at = None
         for _ in range(int(30.0 / self.dt)):
             pos = view.object_position(can)
-            wrist = view.body_position(WRIST)
+            carrying = view.robot_status.startswith("taking the")
+            if expect_wrong and carrying and pos[2] > CAN_GRASP_Z + 0.005:
+                self.corrections += 1
+                self._episode["corrected"] = True
+                p = view.body_position(WRIST)
+                yield [Grab(WRIST, tuple(p), tuple(p))]
+                self._last_drop[can] = None  # until the robot drops it in `box` by itself
+                yield from self._carry_to_box(can, box, view, hold_orientation=False)
+                return
             if pos[2] > CAN_GRASP_Z + 0.08 and lifted_at is None:
                 lifted_at = view.time
-            if lifted_at is not None and abs(wrist[1]) > 0.08 and np.sign(wrist[1]) != target_side:
-                self.corrections += 1  # heading for the other box: take the arm mid-way
-                yield self._take_wrist(view)
-                yield from self._carry_to_box(can, box, view)
-                return
             if self._in_box(pos, box):
+                self._last_drop[can] = box
                 yield from self._reward_if_in(can, box, view, timeout=1.0)
                 return
-            if lifted_at is not None and pos[2] < 0.83 and not self._over_any_box(pos):
-                return  # dropped on the table: nothing to reward
+            if lifted_at is not None and pos[2] < 0.84:
+                where = next((b for b in BOXES if self._in_box(pos, b)), None)
+                if where is not None or not self._over_any_box(pos):
+                    self._last_drop[can] = where or "table"
+                    return
             yield []
 
     def _reward_if_in(self, can: str, box: str, view: PersonView, timeout: float) -> Iterator[list[HumanInput]]:
         for _ in range(int(timeout / self.dt)):
             if self._in_box(view.object_position(can), box):
                 self.rewards += 1
+                self._episode["rewarded"] = True
                 yield [ShowCard("white")]
                 yield from self._wait(CARD_SECONDS)
                 yield [HideCard()]
