@@ -129,9 +129,9 @@ def run_protocol(
             with SessionRecorder.open(mcap, metadata) as recorder:
                 log = SessionLog(recorder, world, ps.code, protocol.learner.kind, rates or LogRates())
 
-                def on_end(
-                    result: EpisodeResult, ckpt: Checkpoint, srow=srow, ps=ps, numbers=itertools.count()
-                ) -> None:
+                numbers = itertools.count()  # the session's episode numbers, for the database
+
+                def on_end(result: EpisodeResult, ckpt: Checkpoint, srow=srow, ps=ps, numbers=numbers) -> None:
                     db.add_episode(
                         srow.id,
                         next(numbers),  # the session's episode number; the phase's is in data
