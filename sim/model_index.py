@@ -98,6 +98,11 @@ class ModelIndex:
         self.body_names = tuple(m.body(b).name or "world" for b in self.bodies_with_geoms)
         self.posed_bodies = np.array([b for b in self.bodies_with_geoms if b != 0], dtype=int)
         self.posed_names = tuple(m.body(int(b)).name for b in self.posed_bodies)
+        # Bodies that can move: welded to something with a joint, or mocap (avatar, card). The rest
+        # (table, boxes, pedestal) keep the pose they had at the start.
+        moving = [i for i, b in enumerate(self.posed_bodies) if m.body_weldid[b] != 0 or m.body_mocapid[b] >= 0]
+        self.moving_bodies = self.posed_bodies[moving]
+        self.moving_names = tuple(self.posed_names[i] for i in moving)
 
     def joints_of(self, groups: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
         """Actuator ids and qpos addresses of the given groups, concatenated."""

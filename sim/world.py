@@ -300,12 +300,13 @@ class World:
         )
 
     # -- for viewers and logs -------------------------------------------------------------------------
-    def poses(self) -> list[Pose]:
+    def poses(self, moving_only: bool = False) -> list[Pose]:
+        """Every body with geoms (or only those that can move), in the world frame. The world body is
+        the root frame itself (identity), so it has no pose of its own."""
         d, idx = self.data, self.index
-        # The world body is the root frame itself (identity), so it has no pose of its own.
-        ids = idx.posed_bodies
+        ids, names = (idx.moving_bodies, idx.moving_names) if moving_only else (idx.posed_bodies, idx.posed_names)
         pos, quat = d.xpos[ids], d.xquat[ids]  # one copy each, rows handed out
-        return [Pose(name, pos[i], quat[i]) for i, name in enumerate(idx.posed_names)]
+        return [Pose(name, pos[i], quat[i]) for i, name in enumerate(names)]
 
     def geometry(self) -> list[GeomSpec]:
         return self._geometry

@@ -61,8 +61,8 @@ class SessionLog:
                 {"robot": self._robot, "names": self._joint_names, "position": position, "velocity": velocity},
             )
             self._next["joint"] = t + 1.0 / self.rates.joint_hz
-        if t >= self._next["tf"] - 1e-9:
-            self.recorder.write_transforms(t, self.world.poses())
+        if t >= self._next["tf"] - 1e-9:  # static bodies were written with the scene
+            self.recorder.write_transforms(t, self.world.poses(moving_only=True))
             self._next["tf"] = t + 1.0 / self.rates.tf_hz
         if obs.images and t >= self._next["image"] - 1e-9 and obs.image_time != self._last_image_time:
             for cam, img in obs.images.items():
