@@ -45,11 +45,13 @@ DEXTER_GROUPS: dict[str, tuple[str, ...]] = {
 
 @dataclass
 class StepContext:
-    """What a controller reads in one control step: the sensor frame, the percept built from it, dt [s]."""
+    """What a controller reads in one control step: the sensor frame, the percept built from it, dt [s],
+    and the arm the episode uses once one is chosen (σ, τ allocation: by the object's side)."""
 
     frame: Any
     percept: Any = None
     dt: float = 0.01
+    side: str | None = None
 
 
 class QuiescenceDetector:
@@ -205,15 +207,30 @@ class JointPositionController(Controller):
 
 class Composite(Controller):
     """φ_sub ◁ φ_sup on one effector: the superior's command plus the subordinate's, projected into the
-    superior's nullspace. Its predicate is the superior's (the subordinate only shapes the posture)."""
+    superior's nullspace. Its predicate is the superior's (the subordinate only shapes the posture). Its
+    Jacobian is the superior's stacked on the subordinate's, so that a third objective composed below
+    it, φ3 ◁ (φ2 ◁ φ1), moves in the nullspace of both.
 
-    def __init__(self, superior: Controller, subordinate: Controller, projector_damping: float = 0.0):
+    With `task_priority`, the subordinate's task velocity J2·dq2, less what the superior's command already
+    does to it, is resolved through J2·N1 rather than its joint command projected: dq = dq1 +
+    (J2 N1)⁺ J2 (dq2 − dq1), still inside N1. For a joint-space subordinate (J2 = I) the two are one;
+    for a task with its own Jacobian (the hand's orientation below the reach) the projected command
+    loses most of its effect, the resolved one reaches the objective wherever N1 allows."""
+
+    def __init__(
+        self,
+        superior: Controller,
+        subordinate: Controller,
+        projector_damping: float = 0.0,
+        task_priority: bool = False,
+    ):
         if superior.effector != subordinate.effector:
             raise ControlBasisError(
                 f"composition needs one effector, got {superior.effector!r} and {subordinate.effector!r}"
             )
         super().__init__(f"{subordinate.name}◁{superior.name}", superior.effector, superior.detector)
         self.superior, self.subordinate, self.projector_damping = superior, subordinate, projector_damping
+        self.task_priority = task_priority
 
     def start(self):
         self.superior.start()
@@ -233,7 +250,13 @@ class Composite(Controller):
             return None
         dq, J = sup
         if sub is not None:
-            dq = dq + subject_to(sub[0], J, self.projector_damping)
+            if self.task_priority:
+                N = nullspace_projector(J, self.projector_damping)
+                J2 = sub[1]
+                dq = dq + N @ damped_pinv(J2 @ N, 0.05) @ (J2 @ (sub[0] - dq))
+            else:
+                dq = dq + subject_to(sub[0], J, self.projector_damping)
+            J = np.vstack((J, sub[1]))
         return dq, J
 
 

@@ -22,7 +22,7 @@ from learning.hidden_state import DecisionBoundary, HiddenStateDiscovery
 from learning.learner import EpisodeInfo, EpisodeOutcome, LearnerStep, SensorFrame
 from learning.perception import FEATURE_NAMES, Perception, PerceptionConfig
 from learning.q_learning import IntrinsicReward, QLearner
-from learning.schemas import Grasp, Reach, SearchTrack
+from learning.schemas import Grasp, Reach, SearchTrack, object_side
 
 STATE_VERSION = 1
 ACTIONS = ("search_track", "reach", "grasp", "stop")
@@ -111,7 +111,7 @@ class ControlBasisLearner:
         self._hold = {g: np.asarray(q, float).copy() for g, q in frame.joint_pos.items() if g in DEXTER_GROUPS}
         self._foreground, self._prev, self._steps = None, None, 0
         self._pending, self._episode_reward, self._n_actions = 0.0, 0.0, 0
-        self._goal, self._closed = False, False
+        self._goal, self._closed, self._side = False, False, None
 
     def act(self, frame: SensorFrame) -> LearnerStep:
         if self._info is None:
@@ -120,7 +120,7 @@ class ControlBasisLearner:
             return LearnerStep(self._command(), status="done")
         c = self.config
         percept = self.perception.perceive(frame)
-        ctx = StepContext(frame, percept, c.dt)
+        ctx = StepContext(frame, percept, c.dt, self._side)
         events = c.reward.events(percept.new_regions, percept.tactile_events)
         self._pending += events
         self._episode_reward += events
@@ -164,6 +164,8 @@ class ControlBasisLearner:
             self._prev = None
             return self._finish(s, None, "stopped", ctx, decision)
         new = self.actions[action]
+        if self._side is None and action in ("reach", "grasp") and ctx.percept.object_position is not None:
+            self._side = ctx.side = object_side(ctx)  # the arm by the object's side, kept for the episode
         new.stop()
         preset = new.start(ctx, self.rng)
         for other in self.actions.values():  # effectors are known once started (the arm by the object's side)

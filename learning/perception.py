@@ -1,9 +1,11 @@
 """Dexter's senses for the control basis (001 §III-A): background subtraction per head configuration,
-foreground segments with first and second moments, stereo triangulation, fingertip responses, and F.
+the ball found by its colour among the foreground, other (large) foreground regions with the robot's own
+arms masked out, first and second moments, stereo triangulation, fingertip responses, and F.
 
-Image conventions: pixel (u, v) = (column, row), pixel centres at integer + 0.5, v down; normalised
-coordinates (x, y) = ((u − W/2)/f, (v − H/2)/f) with f = (H/2)/tan(fovy/2). Camera frame: x right, y down,
-z along the optical axis, which is the tilt body's +x (sim: xyaxes "0 -1 0 0 0 1").
+The robot knows its own body: the links of both arms, placed by its kinematics at the joint angles of the
+image's time, are projected into each view, and foreground pixels there are never "other" regions (so a
+moving arm neither earns the new-region reward nor looks like a person). The ball is segmented by colour
+inside the foreground, so a hand touching it does not merge the two.
 """
 
 from __future__ import annotations
@@ -14,170 +16,87 @@ from typing import Any
 
 import numpy as np
 
-CAMERA_IN_BODY = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # columns: camera x, y, z
+from learning.control_basis_images import (
+    CAMERA_IN_BODY,
+    _cross,
+    BackgroundModel,
+    PinholeCamera,
+    Segment,
+    camera_pose,
+    dilate,
+    find_segments,
+    foreground_mask,
+    label_components,
+    rotation_warp,
+    triangulate,
+)
+
+__all__ = [
+    "BLOB",
+    "CAMERA_IN_BODY",
+    "FEATURE_NAMES",
+    "TIPS",
+    "BackgroundModel",
+    "Percept",
+    "Perception",
+    "PerceptionConfig",
+    "PinholeCamera",
+    "Segment",
+    "camera_pose",
+    "find_segments",
+    "foreground_mask",
+    "label_components",
+    "self_points",
+    "triangulate",
+]
+
 TIPS = tuple(f"{s}_hand_f{i}" for s in ("left", "right") for i in (1, 2, 3))
 BLOB = ("u", "v", "area", "var1", "var2", "x", "y", "z")  # per segment: moments (normalised units), 3D [m]
 FEATURE_NAMES = (*(f"obj_{k}" for k in BLOB), *(f"other_{k}" for k in BLOB), "n_segments", *(f"tip_{t}" for t in TIPS))
+# The arm's links as a chain of body origins and the radius around each segment [m] (sim/models/wam.py's
+# link radii, rounded up); the hand is a ball around the palm that holds the open fingers too.
+ARM_CHAIN = tuple(f"wam_link{i}" for i in range(1, 8)) + ("hand_palm",)
+ARM_RADII = (0.10, 0.08, 0.06, 0.055, 0.05, 0.055, 0.055)
+HAND_CENTRE, HAND_RADIUS = (0.0, 0.0, 0.07), 0.19
+BASE_POINTS = ((0.08, 0.0, -0.08), (0.08, 0.0, -0.26))  # the WAM base housing below each shoulder
+BASE_RADIUS = 0.17
 
 
-@dataclass(frozen=True)
-class Segment:
-    """A connected foreground region: area [px], centroid (u, v) [px], covariance [px²], mean RGB."""
-
-    area: int
-    centroid: np.ndarray
-    covariance: np.ndarray
-    colour: np.ndarray
-
-    @property
-    def principal_variances(self) -> np.ndarray:
-        """The variances along the principal axes, largest first (001 Fig. 7)."""
-        return np.linalg.eigvalsh(self.covariance)[::-1]
+def downsample(img: np.ndarray, width: int) -> tuple[np.ndarray, int]:
+    """`img` block-averaged by the integer factor k that brings its width nearest `width`, and k."""
+    H, W = img.shape[:2]
+    k = max(1, int(round(W / width)))
+    if k == 1:
+        return img, 1
+    h, w = H // k, W // k
+    blocks = img[: h * k, : w * k].reshape(h, k, w, k, -1).astype(np.float32)
+    return blocks.mean(axis=(1, 3)).round().astype(np.uint8), k
 
 
-def _cross(mask: np.ndarray, erode: bool) -> np.ndarray:
-    out = mask.copy()
-    op = np.logical_and if erode else np.logical_or
-    for a, b in (((slice(1, None),), (slice(None, -1),)), ((slice(None, -1),), (slice(1, None),))):
-        out[a] = op(out[a], mask[b])
-        out[:, a[0]] = op(out[:, a[0]], mask[:, b[0]])
-    if erode:  # the image border counts as background
-        out[[0, -1]] = out[:, [0, -1]] = False
-    return out
+def _erode(mask: np.ndarray) -> np.ndarray:
+    return _cross(mask, True)
 
 
-def foreground_mask(image, background, valid=None, threshold: float = 30.0, opening: bool = True) -> np.ndarray:
-    """Pixels whose colour differs from the background by more than `threshold` in some channel; the
-    opening (erode, then dilate, with a 3×3 cross) drops one-pixel lines along edges, which a background
-    shifted by a fraction of a pixel leaves."""
-    diff = np.abs(image.astype(float) - background.astype(float)).max(axis=2) > threshold
-    if valid is not None:
-        diff &= valid
-    return _cross(_cross(diff, True), False) & diff if opening else diff
-
-
-def label_components(mask: np.ndarray) -> np.ndarray:
-    """4-connected labels (the smallest flat index in each component; H·W for background), by min
-    propagation with pointer jumping: a few dozen vectorised rounds, no Python loop over pixels."""
-    H, W = mask.shape
-    none = H * W
-    lab = np.where(mask, np.arange(H * W).reshape(H, W), none)
-    while True:
-        m = lab.copy()
-        m[1:] = np.minimum(m[1:], lab[:-1])
-        m[:-1] = np.minimum(m[:-1], lab[1:])
-        m[:, 1:] = np.minimum(m[:, 1:], lab[:, :-1])
-        m[:, :-1] = np.minimum(m[:, :-1], lab[:, 1:])
-        flat = np.where(mask, m, none).ravel()
-        fg = flat < none
-        flat[fg] = flat[flat[fg]]  # jump to the label's own label: still inside the component, smaller
-        m = flat.reshape(H, W)
-        if np.array_equal(m, lab):
-            return lab
-        lab = m
-
-
-def find_segments(mask: np.ndarray, image: np.ndarray, min_area: int = 4) -> list[Segment]:
-    """The connected regions of `mask` of at least `min_area` pixels, largest first."""
-    lab = label_components(mask)
-    v, u = np.nonzero(mask)
-    if not len(v):
-        return []
-    ids, inv, counts = np.unique(lab[v, u], return_inverse=True, return_counts=True)
-    uc, vc, rgb = u + 0.5, v + 0.5, image[v, u].astype(float)
-    out = []
-    for k in np.flatnonzero(counts >= min_area):
-        sel = inv == k
-        pts = np.stack((uc[sel], vc[sel]))
-        cov = np.cov(pts, bias=True) if sel.sum() > 1 else np.zeros((2, 2))
-        out.append(Segment(int(counts[k]), pts.mean(axis=1), cov, rgb[sel].mean(axis=0)))
-    return sorted(out, key=lambda s: -s.area)
-
-
-class BackgroundModel:
-    """Per camera and head configuration (binned to `resolution` [rad]): the per-pixel median of the views
-    taken there. A configuration serves once it has `min_views` views (so that an object lying still in
-    one of them is voted out by views from other episodes) or a trusted view (of the empty scene). A
-    query uses the nearest such configuration within `max_offset` [rad], shifted by the image translation
-    the pan/tilt difference causes (rotation about the optical centre: a few hundredths of a radian are
-    clean; beyond, near parts such as the arms show parallax and leave spurious regions)."""
-
-    def __init__(self, resolution=0.02, max_views: int = 5, min_views: int = 3, max_offset: float = 0.2):
-        self.resolution, self.max_views, self.max_offset = resolution, max_views, max_offset
-        self.min_views = min_views
-        self.trusted: set[tuple[str, int, int]] = set()
-        self.views: dict[tuple[str, int, int], list[np.ndarray]] = {}
-        self.heads: dict[tuple[str, int, int], np.ndarray] = {}  # the head (pan, tilt) of the first view
-        self._median: dict[tuple[str, int, int], np.ndarray] = {}
-
-    def key(self, camera: str, head) -> tuple[str, int, int]:
-        return (camera, *(int(round(float(q) / self.resolution)) for q in head[:2]))
-
-    def add(self, camera: str, head, image: np.ndarray, trusted: bool = False) -> None:
-        k = self.key(camera, head)
-        if trusted:
-            self.trusted.add(k)
-        elif k in self.trusted:  # views of the empty scene are not to be outvoted by views with the ball
-            return
-        self.heads.setdefault(k, np.asarray(head[:2], float).copy())
-        self.views.setdefault(k, []).append(np.asarray(image, np.uint8).copy())
-        del self.views[k][: -self.max_views]
-        self._median.pop(k, None)
-
-    def background(self, camera: str, head, focal: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """(background image, valid mask) for `camera` at head (pan, tilt), or None where nothing is stored."""
-        keys = [k for k in self.views if k[0] == camera and (k in self.trusted or len(self.views[k]) >= self.min_views)]
-        if not keys:
-            return None
-        stored = np.array([self.heads[k] for k in keys])
-        delta = np.asarray(head[:2], float) - stored
-        i = int(np.argmin(np.abs(delta).max(axis=1)))
-        if np.abs(delta[i]).max() > self.max_offset:
-            return None
-        k = keys[i]
-        if k not in self._median:
-            self._median[k] = np.median(np.stack(self.views[k]), axis=0).astype(np.uint8)
-        img = self._median[k]
-        H, W = img.shape[:2]
-        du, dv = int(round(focal * delta[i][0])), int(round(-focal * delta[i][1]))
-        uu, vv = np.arange(W) - du, np.arange(H) - dv  # current (v, u) shows stored (v − dv, u − du)
-        valid = ((vv >= 0) & (vv < H))[:, None] & ((uu >= 0) & (uu < W))[None, :]
-        return img[np.clip(vv, 0, H - 1)][:, np.clip(uu, 0, W - 1)], valid
-
-
-@dataclass(frozen=True)
-class PinholeCamera:
-    width: int
-    height: int
-    fovy_deg: float = 60.0
-
-    @property
-    def focal(self) -> float:
-        return (self.height / 2) / np.tan(np.radians(self.fovy_deg) / 2)
-
-    def normalised(self, uv) -> np.ndarray:
-        return (np.asarray(uv, float) - (self.width / 2, self.height / 2)) / self.focal
-
-    def project(self, p_cam) -> np.ndarray:
-        """(u, v) [px] of a point in the camera frame."""
-        p = np.asarray(p_cam, float)
-        return self.focal * p[:2] / p[2] + (self.width / 2, self.height / 2)
-
-
-def camera_pose(kinematics: Any, head, offset, body: str = "head_tilt") -> tuple[np.ndarray, np.ndarray]:
-    """(R_world_cam, p_world_cam [m]) of a camera at `offset` in the tilt body, head = (pan, tilt)."""
-    joints = {"head_pan": float(head[0]), "head_tilt": float(head[1])}
-    return kinematics.rotation(body, joints) @ CAMERA_IN_BODY, kinematics.position(body, joints, offset)
-
-
-def triangulate(origins, directions) -> np.ndarray:
-    """The point closest (least squares) to rays o + t·d: the midpoint of the common normal for two."""
-    A, b = np.zeros((3, 3)), np.zeros(3)
-    for o, d in zip(origins, directions, strict=True):
-        d = np.asarray(d, float) / np.linalg.norm(d)
-        P = np.eye(3) - np.outer(d, d)
-        A, b = A + P, b + P @ np.asarray(o, float)
-    return np.linalg.solve(A, b)
+def self_points(kinematics: Any, joint_pos: dict[str, np.ndarray], spacing: float = 0.03):
+    """Points along both arms (and their radii [m]) at these joint angles, world frame: the robot's body as
+    its cameras may see it."""
+    points, radii = [], []
+    for side in ("left", "right"):
+        arm = np.asarray(joint_pos.get(f"{side}_arm", np.zeros(7)), float)
+        joints = {f"{side}_wam_j{i + 1}": float(q) for i, q in enumerate(arm)}
+        chain = [kinematics.position(f"{side}_{b}", joints) for b in ARM_CHAIN]
+        shoulder = chain[0]
+        for off in BASE_POINTS:
+            points.append(shoulder + off)
+            radii.append(BASE_RADIUS)
+        for a, b, r in zip(chain[:-1], chain[1:], ARM_RADII, strict=True):
+            n = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
+            for s in np.linspace(0.0, 1.0, n + 1):
+                points.append(a + (b - a) * s)
+                radii.append(r)
+        points.append(kinematics.position(f"{side}_hand_palm", joints, HAND_CENTRE))
+        radii.append(HAND_RADIUS)
+    return np.array(points), np.array(radii)
 
 
 def fingertip_responses(fingertip_force: dict[str, np.ndarray]) -> dict[str, float]:
@@ -191,17 +110,23 @@ class PerceptionConfig:
         default_factory=lambda: {"head_left": (0.081, 0.06, 0.0), "head_right": (0.081, -0.06, 0.0)}
     )
     fovy_deg: float = 60.0
+    process_width: int = 160  # wider images are block-averaged to about this for segmentation [px]
     threshold: float = 30.0  # colour difference from the background [0..255]
     min_area: float = 2e-4  # smallest segment [fraction of the image]
     other_min_area: float = 0.01  # a large second region (a person) [fraction of the image]
     object_chromaticity: tuple[float, float, float] = (0.642, 0.304, 0.054)  # the ball: rgb / (r + g + b)
     chromaticity_tolerance: float = 0.12
+    min_brightness: float = 60.0  # r + g + b below this has no reliable chromaticity
     still_speed: float = 0.05  # [rad/s]: images taken with the head slower than this are learned from
     learn_background: bool = True  # one view per head configuration per episode into the median
+    background_offset: float = 0.2  # [rad] farthest stored head configuration a view may be warped from
+    mask_self: bool = True  # the robot's own arms are never "other" regions (needs kinematics)
     contact_force: float = 0.5  # [N] a tactile event starts above this...
     release_force: float = 0.2  # ... and can recur once the hand's largest tip force fell below this
     position_smoothing: float = 0.2  # weight of a new triangulation in the running estimate
     position_jump: float = 0.1  # [m] a triangulation this far from the estimate restarts it (moved)
+    ray_gap: float = 0.01  # [m] two views' rays must pass this near their triangulated point
+    silhouette: float = 0.85  # a view of the object with less of its largest area × depth² is partial
 
 
 @dataclass
@@ -219,11 +144,18 @@ class Percept:
 
 
 class Perception:
-    """Frames in, percepts out. Keeps the background model across episodes and what was found per episode."""
+    """Frames in, percepts out. Keeps the background model across episodes and what was found per episode.
+
+    F holds, per role (the object, the largest other region), the moments of its latest sighting in this
+    episode (an area of 0 until it is seen: a region that is not there has no pixels) and its position.
+    """
 
     def __init__(self, kinematics: Any = None, config: PerceptionConfig | None = None):
         self.kinematics, self.config = kinematics, config or PerceptionConfig()
-        self.background = BackgroundModel()
+        self.background = BackgroundModel(max_offset=self.config.background_offset)
+        self._warps: dict[tuple[str, int, int], Any] = {}
+        self._background_self = None  # the arms where they were in the background views (points, radii)
+        self._self_cache, self._occluded = None, set()
         self.begin_episode()
 
     def begin_episode(self) -> None:
@@ -231,51 +163,137 @@ class Perception:
         self._learned: set[tuple] = set()
         self._touching = {"left": False, "right": False}
         self._positions: dict[str, np.ndarray] = {}
-        self._last_image_time, self._visual, self._image_head = None, ({}, {}, {}, None), None
-        self._head_log: deque[tuple[float, np.ndarray]] = deque(maxlen=100)
-        self._sizes: dict[str, tuple[int, int]] = {}  # camera -> (W, H) of its last image
+        self._moments: dict[str, list[float]] = {}  # role -> latest (u, v, area, var1, var2) this episode
+        self._silhouette: dict[str, float] = {}  # camera -> the object's largest area × depth² [px m²]
+        self._last_image_time, self._visual, self._image_joints = None, ({}, {}, {}, None), None
+        self._joint_log: deque[tuple[float, dict[str, np.ndarray]]] = deque(maxlen=30)
+        self._sizes: dict[str, tuple[int, int]] = {}  # camera -> (W, H) of its last processed image
+        self._cams: dict[tuple[str, str], PinholeCamera] = {}  # (role, camera) -> the segment's pixel grid
 
     def learn_background(self, frame: Any, trusted: bool = True, head=None) -> None:
-        """Add the frame's images as background views at its head configuration; trusted: of the empty scene."""
+        """Add the frame's images as background views at its head configuration; trusted: of the empty scene.
+        Where the arms were in these views is remembered: once they move, what they hid is no new region."""
+        if self.kinematics is not None and self.config.mask_self:
+            self._background_self = self_points(self.kinematics, frame.joint_pos)
         for cam, img in frame.images.items():
             if cam in self.config.cameras:
-                self.background.add(cam, frame.joint_pos["head"] if head is None else head, img, trusted)
+                small = downsample(img, self.config.process_width)[0]
+                self.background.add(cam, frame.joint_pos["head"] if head is None else head, small, trusted)
 
-    def _segment(self, frame: Any, head: np.ndarray) -> tuple[dict, dict, dict, np.ndarray | None]:
+    def _warp(self, cam: str, W: int, H: int):
+        if self.kinematics is None:
+            return None
+        key = (cam, W, H)
+        if key not in self._warps:
+            self._warps[key] = rotation_warp(self.kinematics, PinholeCamera(W, H, self.config.fovy_deg), self.config.cameras[cam])
+        return self._warps[key]
+
+    def _self_mask(self, cam: str, camera: PinholeCamera, head, joints, ys, xs) -> np.ndarray:
+        """Which of the pixels (ys, xs) show the robot's own arms."""
+        if self.kinematics is None or not self.config.mask_self or not len(ys):
+            return np.zeros(len(ys), bool)
+        if self._self_cache is None:
+            points, radii = self_points(self.kinematics, joints)
+            if self._background_self is not None:
+                points = np.concatenate((points, self._background_self[0]))
+                radii = np.concatenate((radii, self._background_self[1]))
+            self._self_cache = points, radii
+        points, radii = self._self_cache
+        R, p = camera_pose(self.kinematics, head, self.config.cameras[cam])
+        pc = (points - p) @ R
+        ok = pc[:, 2] > 0.05
+        uv = camera.focal * pc[ok, :2] / pc[ok, 2:3] + (camera.width / 2, camera.height / 2)
+        r = camera.focal * radii[ok] / pc[ok, 2]
+        d2 = (xs[:, None] + 0.5 - uv[None, :, 0]) ** 2 + (ys[:, None] + 0.5 - uv[None, :, 1]) ** 2
+        return (d2 <= (r**2)[None, :]).any(axis=1)
+
+    def _segment(self, frame: Any, head: np.ndarray, joints) -> tuple[dict, dict, dict, np.ndarray | None]:
         cfg = self.config
         segs, obj, other, target = {}, {}, {}, []
+        self._self_cache, self._occluded = None, set()
         for cam in cfg.cameras:
-            img = frame.images.get(cam)
-            if img is None:
+            full = frame.images.get(cam)
+            if full is None:
                 continue
+            img, k = downsample(full, cfg.process_width)
             H, W = img.shape[:2]
             self._sizes[cam] = (W, H)
             camera = PinholeCamera(W, H, cfg.fovy_deg)
-            bg = self.background.background(cam, head, camera.focal)
-            segs[cam] = (
-                []
-                if bg is None
-                else find_segments(foreground_mask(img, *bg, cfg.threshold), img, max(2, int(cfg.min_area * H * W)))
-            )
-            chroma = [np.linalg.norm(s.colour / max(s.colour.sum(), 1e-9) - cfg.object_chromaticity) for s in segs[cam]]
-            if chroma and min(chroma) < cfg.chromaticity_tolerance:
-                obj[cam] = segs[cam][int(np.argmin(chroma))]
-                target.append(camera.normalised(obj[cam].centroid))
-            rest = [s for s in segs[cam] if s is not obj.get(cam) and s.area >= cfg.other_min_area * H * W]
-            if rest:
-                other[cam] = rest[0]
+            bg = self.background.background(cam, head, camera.focal, self._warp(cam, W, H))
+            if bg is None:
+                segs[cam] = []
+                continue
+            raw = foreground_mask(img, *bg, cfg.threshold, opening=False)
+            fg = dilate(_erode(raw)) & raw
+            orange = self._orange(img)
+            min_px = max(2, int(cfg.min_area * H * W))
+            near_ball = dilate(fg & orange, 2)
+            # The ball from every orange pixel near the orange foreground (the opening's cross nibbles a
+            # small disc unevenly; a tenth of a pixel of disparity is a centimetre of depth).
+            ball_mask = orange & near_ball
+            balls = find_segments(ball_mask, img, min_px)
+            if ball_mask[[0, -1]].any() or ball_mask[:, [0, -1]].any():
+                self._occluded.add(cam)  # cut by the image's border: its centroid is not its centre
+            rest = fg & ~near_ball
+            ys, xs = np.nonzero(rest)
+            mine = self._self_mask(cam, camera, head, joints, ys, xs)
+            rest[ys[mine], xs[mine]] = False
+            if balls and mine.any():  # the robot's own hand (or arm) next to the ball hides part of it
+                ring = dilate(near_ball, 1) & ~near_ball
+                if ring[ys[mine], xs[mine]].any():
+                    self._occluded.add(cam)
+            others = find_segments(rest, img, min_px)
+            segs[cam] = balls[:1] + others
+            self._cams[("other", cam)] = camera
+            if balls:
+                ball, fine = self._refine(full, balls[0], k), PinholeCamera(W * k, H * k, cfg.fovy_deg)
+                obj[cam], self._cams[("object", cam)] = ball, fine
+                target.append(fine.normalised(ball.centroid))
+            if others and others[0].area >= cfg.other_min_area * H * W:
+                other[cam] = others[0]
         return segs, obj, other, (np.mean(target, axis=0) if target else None)
 
-    def _triangulate(self, frame: Any, head: np.ndarray, found: dict[str, Segment]) -> np.ndarray | None:
+    def _orange(self, img: np.ndarray) -> np.ndarray:
+        cfg = self.config
+        rgb = img.astype(float)
+        total = rgb.sum(axis=2)
+        chroma = rgb / np.maximum(total, 1e-9)[..., None]
+        close = np.linalg.norm(chroma - cfg.object_chromaticity, axis=2) < cfg.chromaticity_tolerance
+        return close & (total > cfg.min_brightness)
+
+    def _refine(self, full: np.ndarray, seg: Segment, k: int) -> Segment:
+        """The ball's segment at the camera's own resolution: the orange pixels in a window around the
+        coarse segment (nothing else in the scene has the ball's colour)."""
+        if k == 1:
+            return seg
+        H, W = full.shape[:2]
+        half = int(np.ceil(k * (2.0 * np.sqrt(seg.area) + 2)))
+        cu, cv = (seg.centroid * k).astype(int)
+        u0, u1, v0, v1 = max(cu - half, 0), min(cu + half, W), max(cv - half, 0), min(cv + half, H)
+        window = full[v0:v1, u0:u1]
+        found = find_segments(self._orange(window), window, 2)
+        if not found:
+            return Segment(seg.area * k * k, seg.centroid * k, seg.covariance * k * k, seg.colour)
+        best = found[0]
+        return Segment(best.area, best.centroid + (u0, v0), best.covariance, best.colour)
+
+    def _triangulate(self, role: str, head: np.ndarray, found: dict[str, Segment]) -> np.ndarray | None:
         if self.kinematics is None or len(found) < 2:
             return None
         origins, dirs = [], []
         for cam, seg in found.items():
-            x, y = PinholeCamera(*self._sizes[cam], self.config.fovy_deg).normalised(seg.centroid)
+            x, y = self._cams[(role, cam)].normalised(seg.centroid)
             R, p = camera_pose(self.kinematics, head, self.config.cameras[cam])
             origins.append(p)
             dirs.append(R @ np.array([x, y, 1.0]))
-        return triangulate(origins, dirs)
+        point = triangulate(origins, dirs)
+        # Rays that miss each other by more than `ray_gap`, or meet behind the cameras, saw two things.
+        for o, d in zip(origins, dirs, strict=True):
+            d = d / np.linalg.norm(d)
+            along = float((point - o) @ d)
+            if along < 0.2 or np.linalg.norm(point - o - along * d) > self.config.ray_gap:
+                return None
+        return point
 
     def _fuse(self, role: str, p: np.ndarray) -> None:
         """Average the triangulations of a still region (one pixel of disparity is centimetres of depth at
@@ -284,28 +302,57 @@ class Perception:
         jump = old is None or np.linalg.norm(p - old) > self.config.position_jump
         self._positions[role] = p if jump else (1 - w) * old + w * p
 
+    def _complete(self, head: np.ndarray, found: dict[str, Segment], p: np.ndarray) -> bool:
+        """Whether the object shows its whole silhouette in every view: area × distance² × cos³ of its
+        angle off the optical axis (constant for a ball) at least `silhouette` of the largest seen this
+        episode. A partly hidden ball (behind the arm, under the hand) has a centroid off its centre,
+        and is not fused into the estimate."""
+        complete = True
+        for cam, seg in found.items():
+            R, o = camera_pose(self.kinematics, head, self.config.cameras[cam])
+            d = p - o
+            depth = float(d @ R[:, 2])
+            size = seg.area * depth**2 * depth / max(float(np.linalg.norm(d)), 1e-9)
+            best = self._silhouette.get(cam, 0.0)
+            self._silhouette[cam] = max(best, size)
+            complete &= size >= self.config.silhouette * best
+        return complete
+
+    def _remember(self, role: str, found: dict[str, Segment]) -> None:
+        cam = next(iter(found), None)  # the left camera when it sees the region (001 Fig. 7)
+        if cam is None:
+            return
+        camera, s = self._cams[(role, cam)], found[cam]
+        f2 = camera.focal**2
+        self._moments[role] = [*camera.normalised(s.centroid), s.area / f2, *(s.principal_variances / f2)]
+
     def perceive(self, frame: Any) -> Percept:
         cfg = self.config
         head = np.asarray(frame.joint_pos["head"], float)
-        self._head_log.append((float(frame.time), head.copy()))
+        self._joint_log.append((float(frame.time), {g: np.asarray(q, float).copy() for g, q in frame.joint_pos.items()}))
         if frame.images and frame.image_time != self._last_image_time:
-            # Images may be older than the joint readings (10 Hz against 100 Hz): use the head of their time.
+            # Images may be older than the joint readings (10 Hz against 100 Hz): use the joints of their time.
             t = frame.time if frame.image_time is None else frame.image_time
-            self._image_head = min(self._head_log, key=lambda th: abs(th[0] - t))[1]
+            self._image_joints = min(self._joint_log, key=lambda tj: abs(tj[0] - t))[1]
+            image_head = self._image_joints["head"]
             self._last_image_time = frame.image_time
-            self._visual = self._segment(frame, self._image_head)
+            self._visual = self._segment(frame, image_head, self._image_joints)
             for role, found in (("object", self._visual[1]), ("other", self._visual[2])):
-                p = self._triangulate(frame, self._image_head, found)
+                self._remember(role, found)
+                p = self._triangulate(role, image_head, found)
+                partial = role == "object" and p is not None
+                if partial and (self._occluded or not self._complete(image_head, found, p)):
+                    continue  # a partly hidden ball's centroid is not its centre: keep the estimate
                 if p is not None:
                     self._fuse(role, p)
-            key = self.background.key("", self._image_head)[1:]
+            key = self.background.key("", image_head)[1:]
             still = float(np.abs(frame.joint_vel["head"]).max()) < cfg.still_speed
             if still and cfg.learn_background and key not in self._learned:
                 self._learned.add(key)
-                self.learn_background(frame, trusted=False, head=self._image_head)
+                self.learn_background(frame, trusted=False, head=image_head)
         segs, obj, other, target = self._visual
         if target is not None:  # where the feature is now, after the head moved since the image
-            moved = head - self._image_head
+            moved = head - self._image_joints["head"]
             target = target + np.array([moved[0], -moved[1]])
         new = 0
         for role, found in (("object", obj), ("other", other)):
@@ -320,7 +367,6 @@ class Perception:
                 self._touching[side], tactile = True, tactile + 1
             elif peak < cfg.release_force:
                 self._touching[side] = False
-        features = self._features(segs, obj, other, tips)
         return Percept(
             segs,
             obj,
@@ -331,19 +377,13 @@ class Perception:
             tips,
             new,
             tactile,
-            features,
+            self._features(segs, tips),
         )
 
-    def _features(self, segs, obj, other, tips) -> np.ndarray:
+    def _features(self, segs, tips) -> np.ndarray:
         F = []
-        for role, found in (("object", obj), ("other", other)):
-            cam = next(iter(found), None)  # the left camera when it sees the region (001 Fig. 7)
-            if cam is None:
-                F += [np.nan] * 5
-            else:
-                camera, s = PinholeCamera(*self._sizes[cam], self.config.fovy_deg), found[cam]
-                f2 = camera.focal**2
-                F += [*camera.normalised(s.centroid), s.area / f2, *(s.principal_variances / f2)]
+        for role in ("object", "other"):
+            F += self._moments.get(role, [np.nan, np.nan, 0.0, np.nan, np.nan])
             F += list(self._positions.get(role, np.full(3, np.nan)))
         F.append(float(max((len(v) for v in segs.values()), default=0)))
         F += [tips[t] for t in TIPS]

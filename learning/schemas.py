@@ -26,6 +26,7 @@ from learning.control_basis import (
     ReachController,
     StepContext,
 )
+from learning.control_basis_arm import HandOrientationController, approach_frame
 
 P = Predicate
 Velocities = dict[str, np.ndarray]
@@ -42,6 +43,10 @@ def eq2(running: bool, predicates: Sequence[Predicate], goal: bool, failure: boo
 
 
 def object_side(ctx: StepContext, default: str = "right") -> str:
+    """The arm (and hand) for the object: the context's `side` once the episode has chosen one, else by
+    the object's side of the robot."""
+    if getattr(ctx, "side", None) is not None:
+        return ctx.side
     pos = None if ctx.percept is None else ctx.percept.object_position
     return default if pos is None else ("left" if pos[1] >= 0 else "right")
 
@@ -156,9 +161,19 @@ class Grasp(Action):
 
     name = "grasp"
 
-    def __init__(self, closed=(2.2, 2.2, 2.2), force: float = 1.0, force_steps: int = 300, dt: float = 0.01):
+    def __init__(
+        self,
+        closed=(2.2, 2.2, 2.2),
+        force: float = 3.0,
+        force_tolerance: float = 1.5,
+        force_steps: int = 300,
+        envelop_min: float = 0.45,
+        dt: float = 0.01,
+    ):
         super().__init__()
         self.closed, self.force, self.force_steps, self.dt = np.asarray(closed, float), force, force_steps, dt
+        self.force_tolerance = force_tolerance  # [N] on each tip: the band that reads as wrench closure
+        self.envelop_min = envelop_min
 
     def start(self, ctx, rng):
         self.side = object_side(ctx)
@@ -168,12 +183,13 @@ class Grasp(Action):
             "flex",
             self.effectors[0],
             (spread, *self.closed),
-            QuiescenceDetector(self.dt, 1e-4, 2e-3, 10, 20),
+            # stalled on an object (the fingers creep while it settles) counts as quiescent: |dφ/dt| < 0.1
+            QuiescenceDetector(self.dt, 1e-4, 0.1, 10, 20),
             gain=4.0,
             mask=(0, 1, 1, 1),
         )
         self.hold = ForceController(
-            self.side, QuiescenceDetector(self.dt, 0.5 * 3 * (0.25 * self.force) ** 2), reference=self.force
+            self.side, QuiescenceDetector(self.dt, 0.5 * 3 * self.force_tolerance**2), reference=self.force
         )
         self.flex.start()
         self.hold.start()
@@ -189,7 +205,8 @@ class Grasp(Action):
         if self.flex.predicate is not P.CONVERGED:
             out = self.flex.step(ctx)
         if self.flex.predicate is P.CONVERGED:
-            if self.hold.predicate in (P.NO_STIMULUS, P.CONVERGED):
+            closure = self.hold.predicate is P.CONVERGED and self.enveloping(ctx)
+            if self.hold.predicate is P.NO_STIMULUS or closure:
                 self._done = self.hold.predicate
             else:
                 out, self._force_steps = force_cmd, self._force_steps + 1
@@ -200,6 +217,12 @@ class Grasp(Action):
         )
         return {} if out is None else {self.effectors[0]: out[0]}
 
+    def enveloping(self, ctx) -> bool:
+        """The hand wraps the object: every finger closed at least `envelop_min` [rad]. A finger that
+        barely moved means the object sits against it, held at the other fingers' tips: the grip an arm
+        at full stretch gets on a ball beyond its reach, which does not count as the grasp."""
+        return bool((np.asarray(ctx.frame.joint_pos[self.effectors[0]], float)[1:] >= self.envelop_min).all())
+
     def controller_predicates(self):
         if not hasattr(self, "flex"):
             return {}
@@ -207,12 +230,15 @@ class Grasp(Action):
 
 
 class Reach(Action):
-    """φ4 (posture ◁ reach): the grasp point to the object's triangulated position plus `offset`, the
-    redundancy of the 7-DOF arm spent on a forward-reaching `posture` in the reach's nullspace. An arm
-    far from that posture (more than `ready_distance` [rad] on a joint, e.g. hanging straight at the zero
-    pose, a singularity from which the Cartesian descent folds the elbow backwards into its limits)
-    first moves to it in joint space. The hand is preshaped open at the start. Predicate: - without an
-    object position, 0 while moving, 1 when converged or stalled at full stretch."""
+    """φ4 (posture ◁ orientation ◁ reach): the hand's grasp point to the object's triangulated position,
+    approached along the line from the shoulder: first to `approach` [m] short of the ball, then to
+    `final` [m] short of its centre (the palm just clear of it) more slowly, the hand turned so that the
+    fingers close horizontally (control_basis_arm), the 7-DOF arm's remaining redundancy spent on a
+    forward-reaching posture. An arm far from that posture (more than `ready_distance` [rad] on a joint,
+    e.g. hanging straight at the zero pose, a singularity from which the Cartesian descent folds the
+    elbow backwards into its limits) first moves to it in joint space. The hand is preshaped open at the
+    start. Predicate: - without an object position, 0 while moving, 1 when converged at the ball or
+    stalled at full stretch short of it."""
 
     name = "reach"
 
@@ -220,29 +246,59 @@ class Reach(Action):
         self,
         kinematics: Any,
         offset=(0.0, 0.0, 0.0),
-        posture=(0.0, 1.2, 0.0, 1.2, 0.0, 0.6, 0.0),
+        posture=(0.0, 0.5, 0.0, 2.2, 0.0, -0.5, 0.0),
         preshape=(0.0, 0.0, 0.0, 0.0),
         ready_distance: float = 0.6,
+        approach: float = 0.10,
+        final: float = 0.025,
         dt: float = 0.01,
     ):
         super().__init__()
         self.kinematics, self.offset, self.dt = kinematics, np.asarray(offset, float), dt
         self.posture, self.preshape = np.asarray(posture, float), np.asarray(preshape, float)
-        self.ready_distance = ready_distance
+        self.ready_distance, self.approach, self.final = ready_distance, approach, final
 
-    def _target(self, ctx):
+    def _ball(self, ctx):
         pos = None if ctx.percept is None else ctx.percept.object_position
         return None if pos is None or self.kinematics is None else np.asarray(pos, float) + self.offset
 
+    def _target(self, short: float):
+        def target(ctx):
+            ball = self._ball(ctx)
+            if ball is None:
+                return None
+            u = ball - self.shoulder
+            return ball - short * u / max(np.linalg.norm(u), 1e-9)
+
+        return target
+
+    def _desired(self, ctx):
+        ball = self._ball(ctx)
+        if ball is None:
+            return None
+        return approach_frame(self.shoulder, ball, self.orient.rotation(ctx)[:, 0])
+
+    def _stage(self, short: float, tolerance: float, max_speed: float, rate: float, settle: int) -> Composite:
+        reach = ReachController(
+            self.kinematics,
+            self.side,
+            self._target(short),
+            QuiescenceDetector(self.dt, 0.5 * tolerance**2, rate, settle, 2 * settle),
+            max_speed=max_speed,
+        )
+        posture = JointPositionController("posture", self.arm, self.posture, QuiescenceDetector(self.dt), gain=0.5)
+        return Composite(Composite(reach, self.orient, task_priority=True), posture, projector_damping=0.02)
+
     def start(self, ctx, rng):
         self.side = object_side(ctx)
-        arm = f"{self.side}_arm"
+        self.arm = arm = f"{self.side}_arm"
         self.effectors = (arm,)
-        reach = ReachController(
-            self.kinematics, self.side, self._target, QuiescenceDetector(self.dt, 5e-5, 5e-4, 20, 30)
-        )
-        posture = JointPositionController("posture", arm, self.posture, QuiescenceDetector(self.dt), gain=0.5)
-        self.controller = Composite(reach, posture)
+        self.shoulder = self.kinematics.position(f"{self.side}_wam_link1", {}) if self.kinematics is not None else None
+        self.orient = HandOrientationController(self.kinematics, self.side, self._desired, QuiescenceDetector(self.dt))
+        # The final stage is patient: near full stretch the damped descent creeps, and stopping early
+        # leaves the hand short of a ball it could have reached.
+        self.stages = [self._stage(self.approach, 0.03, 1.0, 5e-4, 20), self._stage(self.final, 0.008, 0.4, 1e-4, 30)]
+        self.controller = self.stages[0]
         self.ready = JointPositionController("ready", arm, self.posture, QuiescenceDetector(self.dt, 0.5 * 0.15**2))
         far = np.abs(np.asarray(ctx.frame.joint_pos[arm], float) - self.posture).max() > self.ready_distance
         (self.ready if far else self.controller).start()
@@ -250,19 +306,24 @@ class Reach(Action):
 
     def step(self, ctx):
         if self.ready.running:
-            if self._target(ctx) is None:
+            if self._ball(ctx) is None:
                 self.ready.stop()
                 self.predicate = P.NO_STIMULUS
                 return {}
             out = self.ready.step(ctx)
             self.predicate = P.DESCENDING
             if self.ready.predicate is not P.CONVERGED:
-                return {} if out is None else {self.effectors[0]: out[0]}
+                return {} if out is None else {self.arm: out[0]}
             self.ready.stop()
             self.controller.start()
         out = self.controller.step(ctx)
         self.predicate = self.controller.predicate
-        return {} if out is None else {self.effectors[0]: out[0]}
+        if self.controller is self.stages[0] and self.predicate is P.CONVERGED:
+            self.controller.stop()  # at the approach point (or as near as the arm gets): on to the ball
+            self.controller = self.stages[1]
+            self.controller.start()
+            self.predicate = P.DESCENDING
+        return {} if out is None else {self.arm: out[0]}
 
     def stop(self):
         super().stop()
@@ -273,4 +334,5 @@ class Reach(Action):
     def controller_predicates(self):
         if not hasattr(self, "controller"):
             return {}
-        return {"ready": str(self.ready.predicate), "phi4": str(self.controller.predicate)}
+        stage = "approach" if self.controller is self.stages[0] else "final"
+        return {"ready": str(self.ready.predicate), "phi4": str(self.controller.predicate), "stage": stage}

@@ -18,6 +18,8 @@ from server.schemas import (
     InputAccepted,
     InputIn,
     ParticipantLink,
+    ProtocolInfo,
+    ReadyAccepted,
     SessionCreate,
     SessionCreated,
     SessionStatus,
@@ -34,7 +36,13 @@ WS_MAX_MESSAGE = 4096  # [bytes]: an input is a few dozen
 
 def _status(entry: SessionEntry) -> SessionStatus:
     return SessionStatus(
-        id=entry.id, scenario=entry.scenario, seed=entry.seed, created_at=entry.created_at, status=entry.live.status()
+        id=entry.id,
+        scenario=entry.scenario,
+        seed=entry.seed,
+        protocol=entry.protocol,
+        participant=entry.participant,
+        created_at=entry.created_at,
+        status=entry.live.status(),
     )
 
 
@@ -54,15 +62,59 @@ def scenarios(who: Experimenter) -> list[dict[str, str]]:
     return [{"name": n, "robot": s.robot, "description": s.description} for n, s in SCENARIOS.items()]
 
 
+@router.get("/protocols", response_model=list[ProtocolInfo], tags=["sessions"])
+def protocols(who: Experimenter, sessions: Registry) -> list[ProtocolInfo]:
+    """The protocols a study session can run (built-in, and the lab's folder if configured)."""
+    from studies.errors import ProtocolError
+    from studies.protocol import load_protocol
+
+    out = []
+    for name, path in sessions.protocols().items():
+        try:
+            p = load_protocol(path)
+        except ProtocolError:
+            continue  # an invalid file is reported when a session names it
+        out.append(
+            ProtocolInfo(
+                name=name,
+                version=p.version,
+                hash=p.hash,
+                robot=p.robot,
+                scenario=p.scenario,
+                learner=p.learner.kind,
+                seed=p.seed,
+                participants=p.participants.count,
+                description=p.description,
+            )
+        )
+    return out
+
+
 @router.post("/sessions", response_model=SessionCreated, status_code=status.HTTP_201_CREATED, tags=["sessions"])
 def create_session(request: Request, who: Experimenter, sessions: Registry, body: SessionCreate | None = None):
-    """Open a live session (world and viewer up); `start: true` also starts it. Returns the participant link."""
+    """Open a live session (world and viewer up); `start: true` also starts it. Returns the participant link.
+
+    With `protocol`, a study session: participant `participant` of the protocol (compiled with `seed`),
+    its learner, recording and database rows; otherwise free play in `scenario`.
+    """
     body = body or SessionCreate()
-    entry, token = sessions.create(body.scenario, body.seed, body.person_present)
+    entry, token = sessions.create(
+        body.scenario,
+        body.seed,
+        body.person_present,
+        protocol=body.protocol,
+        participant=body.participant,
+        paced=body.paced,
+    )
     if body.start:
         entry.live.start()
     return SessionCreated(
-        id=entry.id, scenario=entry.scenario, status=entry.live.status(), **_link(request, entry, token)
+        id=entry.id,
+        scenario=entry.scenario,
+        protocol=entry.protocol,
+        participant=entry.participant,
+        status=entry.live.status(),
+        **_link(request, entry, token),
     )
 
 
@@ -94,6 +146,18 @@ _control("start", "Start stepping the world in real time (or resume a paused ses
 _control("pause", "Hold the simulation; the viewer stays up.")
 _control("resume", "Continue a paused session.")
 _control("stop", "End the session: its world and viewer are closed. Its status stays readable.")
+
+
+@router.post("/sessions/{session_id}/ready", response_model=ReadyAccepted, tags=["sessions"])
+def participant_ready(who: Caller, entry: Entry):
+    """A paced study session: start the round waiting for the participant (theirs, or the experimenter's)."""
+    Authenticator.check_session(who, entry.id)
+    ready = getattr(entry.live, "ready", None)
+    if ready is None or not entry.live.plan.paced:
+        raise SessionStateError(f"session {entry.id} is not paced by its participant: it has no rounds to start")
+    if not entry.live.alive:
+        raise SessionStateError(f"session {entry.id} is {entry.live.state}")
+    return ReadyAccepted(started=ready())
 
 
 @router.post("/sessions/{session_id}/participant-link", response_model=ParticipantLink, tags=["sessions"])

@@ -12,6 +12,7 @@ import asyncio
 import logging
 from collections.abc import Callable
 from contextlib import asynccontextmanager
+from functools import partial
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -19,12 +20,20 @@ from fastapi.responses import JSONResponse
 
 from server.api_routes import router as api_router
 from server.auth import Authenticator, AuthError
-from server.errors import QueueFullError, SessionLimitError, SessionStartError, SessionStateError
+from server.errors import (
+    InvalidRequestError,
+    QueueFullError,
+    SessionLimitError,
+    SessionStartError,
+    SessionStateError,
+)
 from server.relay import router as viewer_router
 from server.schemas import API_VERSION, clean_errors
 from server.sessions import SessionNotFoundError, SessionRegistry
 from server.settings import Settings, experimenter_token, get_settings
+from server.study_records import StudyRecords
 from sim.errors import SimError
+from studies.errors import StorageError, StudiesError
 
 log = logging.getLogger(__name__)
 
@@ -34,9 +43,11 @@ def create_app(
     *,
     registry: SessionRegistry | None = None,
     demo_scenario: str | None = None,
+    demo_protocol: str | None = None,
     on_ready: Callable[[FastAPI], None] | None = None,
 ) -> FastAPI:
-    """The FastAPI app. `demo_scenario`: open and start one session at startup (`app.state.demo`)."""
+    """The FastAPI app. At startup, open and start one session (`app.state.demo`): a study session of
+    `demo_protocol` (its first participant, who paces the rounds), or free play in `demo_scenario`."""
     settings = settings or get_settings()
 
     @asynccontextmanager
@@ -48,6 +59,8 @@ def create_app(
             max_live=settings.max_live_sessions,
             viewer_port_start=settings.viser_port_start,
             queue_size=settings.input_queue_size,
+            records=StudyRecords(settings.data_dir, settings.database_url),
+            protocol_dir=settings.protocol_dir,
         )
         app.state.settings = settings
         app.state.registry = sessions
@@ -55,7 +68,13 @@ def create_app(
         app.state.experimenter_token = token
         app.state.demo = None
         try:
-            if demo_scenario is not None:
+            if demo_protocol is not None:
+                entry, participant_token = await asyncio.to_thread(
+                    partial(sessions.create, protocol=demo_protocol, paced=True)
+                )
+                entry.live.start()
+                app.state.demo = (entry, participant_token)
+            elif demo_scenario is not None:
                 entry, participant_token = await asyncio.to_thread(sessions.create, demo_scenario)
                 entry.live.start()
                 app.state.demo = (entry, participant_token)
@@ -97,6 +116,19 @@ def _install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(SimError)
     async def _(request: Request, exc: SimError):
         return problem(422, str(exc))
+
+    @app.exception_handler(InvalidRequestError)
+    async def _(request: Request, exc: InvalidRequestError):
+        return problem(422, str(exc))
+
+    @app.exception_handler(StudiesError)  # an invalid protocol file (ProtocolError names the key)
+    async def _(request: Request, exc: StudiesError):
+        return problem(422, str(exc))
+
+    @app.exception_handler(StorageError)
+    async def _(request: Request, exc: StorageError):
+        log.error("study database: %s", exc)
+        return problem(503, f"the study database is not available: {exc}")
 
     @app.exception_handler(SessionStateError)
     async def _(request: Request, exc: SessionStateError):

@@ -19,3 +19,7 @@ class SessionStartError(ServerError):
 
 class QueueFullError(ServerError):
     """The session's input queue refused an event (a flood): slow down."""
+
+
+class InvalidRequestError(ServerError):
+    """A request the server cannot carry out as asked (an unknown protocol, a participant out of range)."""

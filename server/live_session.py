@@ -28,11 +28,19 @@ from sim.observation import Observation
 log = logging.getLogger(__name__)
 
 StepFn = Callable[[Any, list[HumanInput]], Observation]
-STATES = ("opening", "ready", "running", "paused", "stopped", "failed")
+STATES = ("opening", "ready", "running", "paused", "finished", "stopped", "failed")
 PUBLISH_HZ = 30.0
 STATUS_HZ = 4.0
 MAX_LAG = 0.25  # [s] behind the wall clock before the pacing gives up catching up (and counts it)
 WARN_EVERY = 1.0  # [s] between warnings about rejected inputs
+STATE_WORDS = {  # what the participant's panel says in each state (running: what the robot is doing)
+    "opening": "Connecting to the robot…",
+    "ready": "Waiting for the experimenter to start the session.",
+    "paused": "The session is paused.",
+    "finished": "All rounds are done. Thank you!",
+    "failed": "The session stopped because of an error.",
+    "stopped": "The session has ended. Thank you!",
+}
 
 
 def default_step(world, inputs: list[HumanInput]) -> Observation:
@@ -149,7 +157,13 @@ class LiveSession:
 
     @property
     def alive(self) -> bool:
-        return self.state in ("ready", "running", "paused")
+        """Its viewer is up: the participant's link works."""
+        return self.state in ("ready", "running", "paused", "finished")
+
+    @property
+    def stepping(self) -> bool:
+        """It steps (or may step) a world in real time: what the limit on live sessions counts."""
+        return self.state in ("opening", "ready", "running", "paused")
 
     def status(self) -> dict[str, Any]:
         q, viewer = self.inputs, self.viewer
@@ -171,7 +185,12 @@ class LiveSession:
                 "last_rejection": self.last_rejection,
             },
             **self._snapshot,
+            **self._extra_status(),
         }
+
+    def _extra_status(self) -> dict[str, Any]:
+        """More for `status()` (a subclass's): read by other threads, so plain values only."""
+        return {}
 
     # -- the session thread ---------------------------------------------------------------------------
     def _run(self) -> None:
@@ -203,8 +222,12 @@ class LiveSession:
         self.rules = InputRules.of_world(self.world)
         self.robot = self.world.scenario.robot
         make_viewer = self._viewer_factory or SceneViewer
-        self.viewer = make_viewer(describe(self.world), self.submit, port=self._viewer_port)
+        self.viewer = make_viewer(describe(self.world), self.submit, port=self._viewer_port, **self._viewer_options())
         self._publish()
+
+    def _viewer_options(self) -> dict[str, Any]:
+        """Extra keyword arguments for the viewer (a subclass's: instructions, a round button)."""
+        return {}
 
     def _loop(self) -> None:
         dt = float(self.world.config.control_dt)
@@ -261,7 +284,8 @@ class LiveSession:
         self._snapshot = {
             "sim_time": round(float(d.time), 4),
             "joint_pos": {g.name: [round(float(v), 6) for v in d.qpos[g.qpos]] for g in world.index.groups.values()},
-            "held": list(grab.groups) if grab is not None else [],
+            "held": list(grab.groups) if grab is not None else [],  # the robot's groups a person holds
+            "holding": grab.body if grab is not None else None,  # the body in the person's hand
             "card_shown": bool(world.person.card_shown),
             "present": bool(world.person.present),
         }
@@ -269,17 +293,13 @@ class LiveSession:
     def _show_status(self) -> None:
         if self.viewer is None:
             return
-        words = {
-            "ready": "Waiting for the experimenter to start the session.",
-            "running": self.robot_status,
-            "paused": "The session is paused.",
-            "failed": "The session stopped because of an error.",
-            "stopped": "The session has ended. Thank you!",
-        }
+        self.viewer.set_status(self._status_text())
+
+    def _status_text(self) -> str:
+        """Markdown for the participant's status panel."""
+        words = self.robot_status if self.state == "running" else STATE_WORDS.get(self.state, "")
         t = self._snapshot.get("sim_time", 0.0)
-        self.viewer.set_status(
-            f"**{self.robot.capitalize()}** · {self.state} · {t:.1f} s\n\n{words.get(self.state, '')}"
-        )
+        return f"**{self.robot.capitalize()}** · {self.state} · {t:.1f} s\n\n{words}"
 
     def _teardown(self) -> None:
         with self._lock:

@@ -4,6 +4,14 @@
 front of it that points the client's websocket (`?websocket=`) at this app's relay for the session,
 carrying the page's token. `relay` then pumps frames both ways between the browser and the session's
 viser server on 127.0.0.1, after the app has checked the token and the Origin.
+
+An experimenter watching a participant's session must not drive it: their connection is relayed
+`watch_only`, which passes on only the client → server messages in WATCH_ONLY_MESSAGES (the viewer's
+camera, which viser tracks per client, and replies to the server's own requests) and drops every other
+one: drags, clicks, GUI updates (buttons, checkboxes), transform controls, uploads, share requests, and
+anything it cannot decode. Viser's client → server frames are one msgpack map each with a `type` key
+(viser 1.1.1, `infra/_messages.py`), so this is an allowlist on that key. Server → client frames pass
+untouched, so the experimenter sees what the participant sees.
 """
 
 from __future__ import annotations
@@ -78,8 +86,44 @@ async def deny(websocket: WebSocket, status: int, detail: str) -> None:
         await websocket.close(code=1008, reason=detail[:120])
 
 
-async def relay(websocket: WebSocket, port: int) -> None:
-    """Connect to the viser server on 127.0.0.1:port with the browser's subprotocol, then pump frames."""
+WATCH_ONLY_MESSAGES = frozenset(
+    {
+        "ViewerCameraMessage",  # the watcher's own camera: viser keeps one per client
+        "GetRenderResponseMessage",  # replies to requests the server makes (none drive the session)
+        "LocalStorageGetItemResponseMessage",
+        "FileTransferPartAck",
+    }
+)
+
+
+def viser_message_type(data: bytes | None) -> str | None:
+    """The `type` of one client → server viser frame, or None when it is not one."""
+    import msgspec
+
+    if not data:
+        return None
+    try:
+        decoded = msgspec.msgpack.decode(data)
+    except (msgspec.DecodeError, ValueError, TypeError):
+        return None
+    kind = decoded.get("type") if isinstance(decoded, dict) else None
+    return kind if isinstance(kind, str) else None
+
+
+class RelayCounts:
+    """What one relayed connection carried: frames each way, and the watcher's frames dropped (by type)."""
+
+    def __init__(self) -> None:
+        self.to_viser = self.to_browser = 0
+        self.dropped: dict[str, int] = {}
+
+
+async def relay(websocket: WebSocket, port: int, watch_only: bool = False, counts: RelayCounts | None = None) -> None:
+    """Connect to the viser server on 127.0.0.1:port with the browser's subprotocol, then pump frames.
+
+    `watch_only` (an experimenter's connection): only WATCH_ONLY_MESSAGES go on to viser.
+    """
+    counts = counts if counts is not None else RelayCounts()
     from websockets import Subprotocol
     from websockets.asyncio.client import connect
     from websockets.exceptions import WebSocketException
@@ -105,10 +149,18 @@ async def relay(websocket: WebSocket, port: int) -> None:
             if message["type"] == "websocket.disconnect":
                 return
             data = message.get("bytes")
+            if watch_only:
+                kind = viser_message_type(data)
+                if kind not in WATCH_ONLY_MESSAGES:
+                    key = kind or "(not a viser message)"
+                    counts.dropped[key] = counts.dropped.get(key, 0) + 1
+                    continue
+            counts.to_viser += 1
             await upstream.send(data if data is not None else message.get("text", ""))
 
     async def to_browser() -> None:
         async for data in upstream:
+            counts.to_browser += 1
             if isinstance(data, bytes):
                 await websocket.send_bytes(data)
             else:
@@ -135,19 +187,19 @@ router = APIRouter(include_in_schema=False)
 
 
 def _admit(conn, session_id: str):
-    """The session entry if the connection's token may watch it: experimenter or its own participant."""
+    """(who, the session entry) if the connection's token may watch it: experimenter or its own participant."""
     from server.auth import Authenticator, presented_token
 
     who = conn.app.state.auth.identify(presented_token(conn))
     entry = conn.app.state.registry.get(session_id)
     Authenticator.check_session(who, session_id)
-    return entry
+    return who, entry
 
 
 @router.get("/s/{session_id}", response_class=HTMLResponse)
 def viewer(request: Request, session_id: str):
     """The participant's (or a watching experimenter's) 3D view of a live session."""
-    entry = _admit(request, session_id)
+    _, entry = _admit(request, session_id)
     if not entry.live.alive:
         return HTMLResponse(_ENDED, status_code=410, headers=_PAGE_HEADERS)
     return HTMLResponse(viewer_page(session_id), headers=_PAGE_HEADERS)
@@ -159,7 +211,7 @@ async def viewer_socket(websocket: WebSocket, session_id: str):
     from server.sessions import SessionNotFoundError
 
     try:
-        entry = _admit(websocket, session_id)
+        who, entry = _admit(websocket, session_id)
     except AuthError as exc:
         return await deny(websocket, exc.status, exc.detail)
     except SessionNotFoundError as exc:
@@ -169,7 +221,11 @@ async def viewer_socket(websocket: WebSocket, session_id: str):
     port = entry.live.viewer_port
     if not entry.live.alive or port is None:
         return await deny(websocket, 410, f"session {session_id} has ended")
-    await relay(websocket, port)
+    counts = RelayCounts()
+    watch_only = who.role != "participant"  # experimenters watch; only the participant drives
+    await relay(websocket, port, watch_only=watch_only, counts=counts)
+    if counts.dropped:
+        log.info("viewer relay, session %s: dropped the watcher's %s", session_id, counts.dropped)
 
 
 # The token is in the page's URL: keep it out of other sites' Referer headers and out of caches.

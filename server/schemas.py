@@ -94,17 +94,24 @@ class InputAccepted(BaseModel):
 
 
 class SessionCreate(BaseModel):
+    """Free play (a scenario) or a study session (one participant of a protocol, recorded)."""
+
     model_config = ConfigDict(extra="forbid")
 
-    scenario: Name = "katana_pick_place"
-    seed: int = Field(0, ge=0, le=2**32 - 1)
-    person_present: StrictBool | None = None  # None: the scenario's default
+    protocol: Name | None = None  # a study session: see GET /api/protocols
+    participant: int = Field(0, ge=0, le=10_000)  # which of the protocol's participants (0 is P01)
+    paced: StrictBool = False  # the participant starts each round with "Start the round" (protocols only)
+    scenario: Name | None = None  # free play: default katana_pick_place; with a protocol: the protocol's
+    seed: int | None = Field(None, ge=0, le=2**32 - 1)  # default: the protocol's seed, or 0 for free play
+    person_present: StrictBool | None = None  # free play only; None: the scenario's default
     start: StrictBool = False  # start stepping at once
 
 
 class SessionCreated(BaseModel):
     id: str
     scenario: str
+    protocol: str | None = None
+    participant: str | None = None  # the participant's code in the protocol (P01, ...)
     participant_token: str
     participant_url: str  # absolute, as seen by this request
     participant_path: str  # relative: /s/{id}?token=...
@@ -122,8 +129,26 @@ class SessionStatus(BaseModel):
     id: str
     scenario: str
     seed: int
+    protocol: str | None = None
+    participant: str | None = None
     created_at: float  # unix time [s]
     status: dict[str, Any]
+
+
+class ProtocolInfo(BaseModel):
+    name: str
+    version: str
+    hash: str
+    robot: str
+    scenario: str
+    learner: str
+    seed: int
+    participants: int
+    description: str
+
+
+class ReadyAccepted(BaseModel):
+    started: bool  # False when no round was waiting for the participant
 
 
 class Health(BaseModel):

@@ -1,7 +1,10 @@
 """serve(settings): run the studio with uvicorn, ONE worker (sessions live in this process), and a demo session.
 
-Prints the experimenter token and the demo session's participant link, so that opening the link shows
-a working Katana scene at once. Tokens in URLs are masked in the access log.
+The demo session runs the `demo` protocol live for its first participant: the Katana follows its script,
+the person hands the can over by dragging it and can show the white card; the participant starts each
+round ("Start the round"), so nothing is over before the link is opened. It is recorded and written to
+the database like any study session. Prints the experimenter token and the demo's participant link.
+Tokens in URLs are masked in the access log.
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ import re
 
 from server.settings import Settings, get_settings
 
-DEMO_SCENARIO = "katana_pick_place"
+DEMO_PROTOCOL = "demo"
 _TOKEN_IN_URL = re.compile(r"(token=)[^&\s\"']+")
 
 
@@ -39,7 +42,8 @@ def announce(app, settings: Settings) -> None:
     print(f"Experimenter token: {app.state.experimenter_token}")
     if app.state.demo is not None:
         entry, token = app.state.demo
-        print(f"Demo session {entry.id} ({entry.scenario}), participant link:\n  {base}/s/{entry.id}?token={token}")
+        what = f"protocol {entry.protocol}, {entry.participant}" if entry.protocol else entry.scenario
+        print(f"Demo session {entry.id} ({what}), participant link:\n  {base}/s/{entry.id}?token={token}")
 
 
 def uvicorn_config(app, settings: Settings, **overrides):
@@ -59,12 +63,12 @@ def uvicorn_config(app, settings: Settings, **overrides):
     return config
 
 
-def serve(settings: Settings | None = None, demo_scenario: str | None = DEMO_SCENARIO) -> None:
+def serve(settings: Settings | None = None, demo_protocol: str | None = DEMO_PROTOCOL) -> None:
     """Run the studio until interrupted (Ctrl-C stops every session cleanly)."""
     import uvicorn
 
     from server.app import create_app
 
     settings = settings or get_settings()
-    app = create_app(settings, demo_scenario=demo_scenario, on_ready=lambda a: announce(a, settings))
+    app = create_app(settings, demo_protocol=demo_protocol, on_ready=lambda a: announce(a, settings))
     uvicorn.Server(uvicorn_config(app, settings)).run()

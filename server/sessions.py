@@ -2,7 +2,11 @@
 
 A session is created with its world and viewer up but not stepping; the experimenter starts it. Each
 holds a real-time simulation thread and a viser server on 127.0.0.1, so only `max_live_sessions` may be
-alive at once. Stopped sessions stay listed (their final status) until the app shuts down.
+stepping at once. Stopped sessions stay listed (their final status) until the app shuts down.
+
+Two kinds: free play (a scenario; the robot holds still and only the person acts) and study sessions
+(one participant of a protocol, run by `StudyLiveSession`, recorded and written to the database).
+Protocols are looked up by name in the optional `protocol_dir` first, then among the built-in ones.
 """
 
 from __future__ import annotations
@@ -12,10 +16,12 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 from server.auth import new_participant_token, token_hash
-from server.errors import ServerError, SessionLimitError
+from server.errors import InvalidRequestError, ServerError, SessionLimitError
 from server.live_session import LiveSession, StepFn
+from server.study_records import StudyPlan, StudyRecords
 from sim.scenarios import get_scenario
 
 MAX_KEPT = 200  # stopped sessions remembered for their status
@@ -34,6 +40,8 @@ class SessionEntry:
     created_at: float
     live: LiveSession
     token_hash: str
+    protocol: str | None = None  # study sessions: the protocol and the participant's code
+    participant: str | None = None
 
 
 def default_world_factory(scenario: str, seed: int, person_present: bool | None) -> Callable[[], object]:
@@ -55,10 +63,14 @@ class SessionRegistry:
         queue_size: int = 256,
         world_factory: Callable[[str, int, bool | None], Callable[[], object]] = default_world_factory,
         step_fn: StepFn | None = None,
+        records: StudyRecords | None = None,
+        protocol_dir: str | Path | None = None,
     ):
         self.max_live = max_live
         self.viewer_port_start = viewer_port_start
         self.queue_size = queue_size
+        self.records = records
+        self.protocol_dir = Path(protocol_dir) if protocol_dir is not None else None
         self._world_factory = world_factory
         self._step_fn = step_fn
         self._entries: dict[str, SessionEntry] = {}
@@ -66,33 +78,105 @@ class SessionRegistry:
         self._opening = 0
         self._lock = threading.Lock()
 
-    def create(self, scenario: str, seed: int = 0, person_present: bool | None = None) -> tuple[SessionEntry, str]:
-        """Open a new session (world and viewer up, not stepping); returns it and its participant token."""
-        get_scenario(scenario)  # UnknownScenarioError (naming the scenarios) before anything starts
+    def create(
+        self,
+        scenario: str | None = None,
+        seed: int | None = None,
+        person_present: bool | None = None,
+        *,
+        protocol: str | None = None,
+        participant: int = 0,
+        paced: bool = False,
+    ) -> tuple[SessionEntry, str]:
+        """Open a new session (world and viewer up, not stepping); returns it and its participant token.
+
+        With `protocol`: participant `participant` (0 is P01) of the protocol compiled with `seed` (default:
+        the protocol's); else free play in `scenario` (default katana_pick_place) with `seed` (default 0).
+        """
+        plan = None
+        if protocol is not None:
+            plan = self.plan(protocol, seed, participant, paced)
+            if scenario is not None and scenario != plan.protocol.scenario:
+                raise InvalidRequestError(
+                    f"protocol {protocol!r} runs scenario {plan.protocol.scenario!r}, not {scenario!r}; "
+                    "leave scenario out"
+                )
+            if person_present is not None:
+                raise InvalidRequestError(
+                    "the protocol's phases say when the person is present; leave person_present out"
+                )
+            scenario, seed = plan.protocol.scenario, plan.seed
+        else:
+            scenario, seed = scenario or "katana_pick_place", 0 if seed is None else seed
+            if paced:
+                raise InvalidRequestError("only protocol sessions have rounds to pace; give a protocol")
+            get_scenario(scenario)  # UnknownScenarioError (naming the scenarios) before anything starts
         with self._lock:
-            alive = sum(e.live.alive for e in self._entries.values()) + self._opening
+            alive = sum(e.live.stepping for e in self._entries.values()) + self._opening
             if alive >= self.max_live:
                 raise SessionLimitError(f"{alive} live sessions already (at most {self.max_live}); stop one first")
             self._opening += 1
         try:
             session_id = secrets.token_hex(6)
-            live = LiveSession(
-                self._world_factory(scenario, seed, person_present),
-                self._step_fn,
-                name=session_id,
-                viewer_port=self.viewer_port_start,
-                queue_size=self.queue_size,
-            ).open()
+            options = dict(name=session_id, viewer_port=self.viewer_port_start, queue_size=self.queue_size)
+            if plan is not None:
+                from server.study_session import StudyLiveSession
+
+                live = StudyLiveSession(plan, self._records(), **options).open()
+            else:
+                live = LiveSession(self._world_factory(scenario, seed, person_present), self._step_fn, **options).open()
         finally:
             with self._lock:
                 self._opening -= 1
         token = new_participant_token()
-        entry = SessionEntry(session_id, scenario, seed, time.time(), live, token_hash(token))
+        entry = SessionEntry(
+            session_id, scenario, seed, time.time(), live, token_hash(token),
+            protocol=plan.protocol.name if plan else None, participant=plan.schedule.code if plan else None,
+        )  # fmt: skip
         with self._lock:
             self._entries[session_id] = entry
             self._by_token[entry.token_hash] = session_id
             self._forget_old()
         return entry, token
+
+    # -- protocols ------------------------------------------------------------------------------------
+    def protocols(self) -> dict[str, Path]:
+        """Protocol name -> file: the built-in ones, and those of `protocol_dir` (which win a clash)."""
+        from studies.protocol import list_protocols
+
+        found = dict(list_protocols())
+        if self.protocol_dir is not None and self.protocol_dir.is_dir():
+            found.update(list_protocols(self.protocol_dir))
+        return found
+
+    def plan(self, protocol: str, seed: int | None, participant: int, paced: bool = False) -> StudyPlan:
+        """Load and compile a protocol for one live participant; InvalidRequestError naming what is valid."""
+        from studies.learners import LEARNERS
+        from studies.protocol import load_protocol
+        from studies.schedule import compile_schedule
+
+        files = self.protocols()
+        if protocol not in files:
+            raise InvalidRequestError(f"unknown protocol {protocol!r}; protocols: {sorted(files)}")
+        p = load_protocol(files[protocol])  # ProtocolError: the file is invalid (names the key)
+        if p.learner.kind not in LEARNERS:
+            raise InvalidRequestError(
+                f"protocol {protocol!r} needs learner {p.learner.kind!r}, which this studio lacks; "
+                f"learners: {sorted(LEARNERS)}"
+            )
+        schedule = compile_schedule(p, p.seed if seed is None else seed)
+        n = len(schedule.participants)
+        if not 0 <= participant < n:
+            raise InvalidRequestError(f"protocol {protocol!r} has {n} participants: participant must be 0..{n - 1}")
+        ps = schedule.participants[participant]
+        if not ps.episodes:
+            raise InvalidRequestError(f"participant {ps.code} ({ps.role}) of {protocol!r} has no episodes")
+        return StudyPlan(p, schedule.seed, ps, paced)
+
+    def _records(self) -> StudyRecords:
+        if self.records is None:
+            raise InvalidRequestError("this studio has no data folder for study sessions (records)")
+        return self.records
 
     def get(self, session_id: str) -> SessionEntry:
         entry = self._entries.get(session_id)
@@ -118,11 +202,13 @@ class SessionRegistry:
 
     @property
     def live_count(self) -> int:
-        return sum(e.live.alive for e in self._entries.values())
+        return sum(e.live.stepping for e in self._entries.values())
 
     def close_all(self) -> None:
         for entry in list(self._entries.values()):
             entry.live.stop()
+        if self.records is not None:
+            self.records.close()
 
     def _forget_old(self) -> None:
         stopped = [e for e in self.list() if not e.live.alive]

@@ -33,6 +33,8 @@ class Settings(BaseSettings):
     viser_port_start: int = Field(8100, ge=0, le=65535)  # each live session's viser server takes the next free port
     max_live_sessions: int = Field(4, ge=1, le=64)  # a session steps a world in real time on a shared CPU
     input_queue_size: int = Field(256, ge=8, le=100_000)
+    # A folder of the lab's own protocol files (*.toml), offered besides the built-in ones (and winning a clash).
+    protocol_dir: Path | None = None
 
     @model_validator(mode="after")
     def _default_database(self) -> Settings:

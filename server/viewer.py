@@ -94,11 +94,18 @@ class SceneViewer:
         port: int = 8100,
         host: str = "127.0.0.1",
         label: str = "Dyad Studio",
+        instructions: str = "",
+        on_ready: Callable[[], object] | None = None,
     ):
+        """`instructions`: the protocol's text, shown in the panel. `on_ready`: a "Start the round" button
+        (hidden until `show_ready`) for sessions the participant paces; it calls `on_ready()`."""
         import viser
 
         self.scene = scene
         self._submit = submit
+        self._instructions = instructions.strip()
+        self._on_ready = on_ready
+        self._ready = None
         # viser prints a banner with its own URL even when not verbose; that URL bypasses the app's
         # token check (and is unreachable off this machine), so keep it off the operator's console.
         with contextlib.redirect_stdout(io.StringIO()):
@@ -109,6 +116,8 @@ class SceneViewer:
         self._card_timer: asyncio.TimerHandle | None = None
         self._moving: list[_Node] = []
         self._body_order: list[str] = []
+        self.drag_targets: dict[str, tuple[str, int]] = {}  # body -> (scene node, instance) that drags it
+        self.controls: dict[str, object] = {}  # the panel's inputs by role: show_card, hold_card, gripper, ...
         try:
             self._configure()
             self._add_nodes(scene.poses)
@@ -175,6 +184,9 @@ class SceneViewer:
         )
 
     def _make_draggable(self, handle, bodies: list[str]) -> None:
+        for i, body in enumerate(bodies):
+            self.drag_targets.setdefault(body, (handle.name, i))
+
         @handle.on_drag
         async def _(event) -> None:
             self._on_drag(event, bodies)
@@ -200,6 +212,18 @@ class SceneViewer:
     def _add_gui(self) -> None:
         gui = self.server.gui
         self._status = gui.add_markdown("**Connecting to the robot…**")
+        if self._on_ready is not None:
+            self._ready = gui.add_button("Start the round", visible=False, color="green", hint="When you are ready")
+
+            self.controls["ready"] = self._ready
+
+            @self._ready.on_click
+            async def _(event) -> None:
+                self._on_ready()
+
+        if self._instructions:
+            with gui.add_folder("Instructions"):
+                gui.add_markdown(self._instructions)
         with gui.add_folder("Your hands"):
             gui.add_markdown("Drag the robot's arm or an object with the mouse to move it.")
             show = gui.add_button(
@@ -216,6 +240,10 @@ class SceneViewer:
             presence = gui.add_checkbox(
                 "I'm at the table", self.scene.present, hint="Step up to or away from the table"
             )
+
+        self.controls.update(show_card=show, hold_card=hold, presence=presence)
+        if "gripper" in self.scene.buttons:
+            self.controls["gripper"] = gripper
 
         @show.on_click
         async def _(event) -> None:
@@ -237,6 +265,13 @@ class SceneViewer:
         self._card_timer = None
         if not hold.value:
             self._submit(HideCard())
+
+    def show_ready(self, visible: bool) -> None:
+        """Show or hide the "Start the round" button (a viewer made with `on_ready`)."""
+        if self._ready is not None:
+            with self._lock:
+                if self._ready.visible != visible:
+                    self._ready.visible = visible
 
     def set_status(self, text: str) -> None:
         """Markdown for the status panel: what the robot is doing, the episode and round."""

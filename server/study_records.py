@@ -1,0 +1,221 @@
+"""StudyRecords: where a live study session's data goes: database rows, the MCAP file, checkpoints.
+
+The same wiring as a headless run (`studies.runner`), for one real participant at a time: a study row per
+protocol (its hash) and seed, a participant row per schedule code, a session row per live session
+(created → running ⇄ paused → completed / aborted), an episode row as each episode ends, the checkpoint
+`checkpoints/<study>_<participant>_s<session>.npz` rewritten at every episode end (one per session:
+two sessions of one participant may run at once), and the recording
+`recordings/<study>_<participant>_s<session>.mcap`, all under the server's data folder.
+
+The database opens on first use (a studio that only runs free-play sessions never creates one). When it
+opens, recordings of this studio that a crash left `running` or `paused` are salvaged and their sessions
+marked `recovered`, as `dyad run` does for its own.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from studies.checkpoint import Checkpoint
+from studies.protocol import Protocol
+from studies.schedule import ParticipantSchedule
+from studies.session import EpisodeResult
+
+log = logging.getLogger(__name__)
+
+FINAL = ("completed", "aborted", "recovered")
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    """What a live study session runs: one participant of a protocol compiled with a seed."""
+
+    protocol: Protocol
+    seed: int
+    schedule: ParticipantSchedule
+    paced: bool = False  # the participant starts each round ("Start the round")
+
+    @property
+    def study_name(self) -> str:
+        return f"{self.protocol.name}-seed{self.seed}-{self.protocol.hash[:8]}"
+
+
+@dataclass
+class SessionRecord:
+    """The rows of one live session and its files."""
+
+    study_id: int
+    participant_id: int
+    session_id: int
+    mcap_path: Path
+    checkpoint_path: Path
+    status: str = "created"
+
+
+class StudyRecords:
+    def __init__(self, data_dir: str | Path, database_url: str):
+        self.data_dir = Path(data_dir)
+        self.database_url = database_url
+        self.recordings = self.data_dir / "recordings"
+        self.checkpoints = self.data_dir / "checkpoints"
+        self._db = None
+        self._lock = threading.RLock()
+
+    @property
+    def db(self):
+        with self._lock:
+            if self._db is None:
+                from studies.storage import open_database
+
+                self._db = open_database(self.database_url)
+                self._recover(self._db)
+            return self._db
+
+    def close(self) -> None:
+        with self._lock:
+            if self._db is not None:
+                self._db.close()
+                self._db = None
+
+    # -- rows ---------------------------------------------------------------------------------------------
+    def open_session(self, plan: StudyPlan) -> SessionRecord:
+        """The study and participant rows (found or made) and a new session row, status `created`."""
+        db, p, ps = self.db, plan.protocol, plan.schedule
+        with self._lock:  # two sessions of one study created at once must not make two study rows
+            study_id = self._find_study(plan)
+            if study_id is None:
+                study_id = db.create_study(plan.study_name, p.name, p.hash, p.version).id
+            person = next((r for r in db.list_participants(study_id) if r.code == ps.code), None)
+            if person is None:
+                person = db.add_participant(study_id, ps.code, ps.role, group=ps.group)
+            row = db.create_session(person.id, plan.seed, p.hash)
+        self.recordings.mkdir(parents=True, exist_ok=True)
+        self.checkpoints.mkdir(parents=True, exist_ok=True)
+        mcap = (self.recordings / f"{plan.study_name}_{ps.code}_s{row.id}.mcap").resolve()
+        ckpt = (self.checkpoints / f"{plan.study_name}_{ps.code}_s{row.id}.npz").resolve()
+        return SessionRecord(study_id, person.id, row.id, mcap, ckpt)
+
+    def mark(self, record: SessionRecord, status: str) -> None:
+        """Move the session row on (no-op once final); `running` also stores the MCAP path."""
+        if record.status in FINAL or record.status == status:
+            return
+        mcap = str(record.mcap_path) if status == "running" else None
+        self.db.update_session_status(record.session_id, status, mcap_path=mcap)
+        record.status = status
+        if status == "running":
+            self.db.set_participant_status(record.participant_id, "active")
+        elif status == "completed":
+            self.db.set_participant_status(record.participant_id, "completed")
+
+    def episode_ended(self, record: SessionRecord, result: EpisodeResult, checkpoint: Checkpoint) -> None:
+        self.db.add_episode(
+            record.session_id,
+            checkpoint.cursor - 1,  # its place in the participant's schedule (unique; `index` is per phase)
+            result.phase,
+            result.started_at,
+            result.started_at + result.duration,
+            result.outcome,
+            result.reward,
+            result.success,
+            {"phase_index": result.index, **result.data},
+        )
+        checkpoint.save(record.checkpoint_path)
+
+    # -- the learner and the recording's metadata ---------------------------------------------------------
+    def make_learner(self, plan: StudyPlan) -> tuple[Any, str]:
+        """The protocol's learner, and where its state came from.
+
+        A participant whose schedule carries the learner over (`reset_learner` false) starts from the
+        checkpoint of the latest session of the participant before them in this study (a completed one
+        if there is one), as a headless run hands its learner on.
+        """
+        from studies.learners import make_learner
+        from studies.schedule import participant_code
+
+        ps = plan.schedule
+        rng = np.random.default_rng(np.random.SeedSequence(plan.seed, spawn_key=(ps.index, 8)))
+        learner = make_learner(plan.protocol, rng)
+        if ps.reset_learner:
+            return learner, "new"
+        previous = participant_code(ps.index - 1)
+        found = self._latest_checkpoint(plan, previous)
+        if found is None:
+            log.warning("%s: no checkpoint of %s in %s; the learner starts afresh", ps.code, previous, plan.study_name)
+            return learner, f"new (no checkpoint of {previous})"
+        path, session_id, status = found
+        learner.load_state_dict(Checkpoint.load(path).learner)
+        return learner, f"carried over from {previous} (session {session_id}, {status})"
+
+    def _latest_checkpoint(self, plan: StudyPlan, code: str) -> tuple[Path, int, str] | None:
+        db = self.db
+        study = self._find_study(plan)
+        if study is None:
+            return None
+        person = next((r for r in db.list_participants(study) if r.code == code), None)
+        if person is None:
+            return None
+        rows = [r for r in db.list_sessions(study) if r.participant_id == person.id]
+        rows.sort(key=lambda r: (r.status == "completed", r.id), reverse=True)
+        for r in rows:
+            path = self.checkpoints / f"{plan.study_name}_{code}_s{r.id}.npz"
+            if path.exists():
+                return path, r.id, r.status
+        return None
+
+    def _find_study(self, plan: StudyPlan) -> int | None:
+        from sqlalchemy import select
+        from sqlalchemy.orm import Session as OrmSession
+
+        from studies.storage_models import Study
+
+        query = select(Study.id).where(Study.name == plan.study_name, Study.protocol_hash == plan.protocol.hash)
+        with OrmSession(self.db.engine) as s:
+            return s.scalars(query.order_by(Study.id).limit(1)).first()
+
+    @staticmethod
+    def metadata(plan: StudyPlan, record: SessionRecord, world, live_id: str) -> dict[str, Any]:
+        import mujoco
+
+        from studies.recording.channels import RECORDING_FORMAT_VERSION
+
+        p, ps = plan.protocol, plan.schedule
+        return {
+            "format_version": RECORDING_FORMAT_VERSION,
+            "session_id": str(record.session_id),
+            "live_session": live_id,
+            "mode": "live",
+            "study": plan.study_name,
+            "participant": ps.code,
+            "role": ps.role,
+            "condition": ps.group or "",
+            "protocol": p.name,
+            "protocol_version": p.version,
+            "protocol_hash": p.hash,
+            "seed": plan.seed,
+            "scenario": p.scenario,
+            "learner": p.learner.kind,
+            "mujoco_version": mujoco.__version__,
+            "model_hash": hashlib.sha256(world.scene_xml.xml.encode()).hexdigest()[:16],
+        }
+
+    # -- after a crash ------------------------------------------------------------------------------------
+    def _recover(self, db) -> None:
+        """Salvage this studio's recordings left `running`/`paused` by a dead process; mark them recovered."""
+        from studies.recording.salvage import salvage
+
+        mine = self.recordings.resolve()
+        for status in ("running", "paused"):
+            for row in db.sessions_with_status(status):
+                path = Path(row.mcap_path) if row.mcap_path else None
+                if path is None or path.parent != mine:
+                    continue  # not one of this studio's live sessions
+                messages = salvage(path).messages_recovered if path.exists() else 0
+                db.update_session_status(row.id, "recovered")
+                log.warning("recovered interrupted live session %s: %d messages in %s", row.id, messages, path)

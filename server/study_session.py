@@ -1,0 +1,263 @@
+"""StudyLiveSession: a live session that runs one participant of a protocol through the studies `Session`.
+
+The session thread builds what a headless run builds (DESIGN §2: live and headless share the loop; only
+the clock and the participant source differ): the World, the protocol's learner, a `RealParticipant`
+fed by this session's InputQueue (the viewer's and the API's inputs), a `SessionLog` over a
+`SessionRecorder`, a `RealTimeClock`, and the database rows (`StudyRecords`); then it runs
+`Session.run()`. The viewer is published from `on_tick` every third control step (~33 Hz), the status
+panel four times a second: the learner's status line, the round and how many there are, the phase.
+
+Pause blocks inside `on_tick` and re-anchors the clock on resume, so the clock does not race to catch up.
+Stop sets `stop_requested`: the episode under way ends as `stopped`, the recording is closed and the
+session row marked `aborted` (`completed` when every episode ran). A crash does the same and fails only
+this session. After the last episode the viewer stays up (`finished`) with a thank-you until stopped.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Any
+
+from server.live_pacing import LiveParticipant, PacedClock
+from server.live_session import STATE_WORDS, LiveSession
+from server.study_records import FINAL, StudyPlan, StudyRecords
+from studies.session_log import SessionLog
+
+log = logging.getLogger(__name__)
+
+PUBLISH_EVERY = 3  # control steps (10 ms) per viewer frame: ~33 Hz
+STATUS_EVERY = 25  # control steps per status-panel refresh: 4 Hz
+FINISHED_LINGER = 600.0  # [s] the viewer stays up after the last episode, unless stopped earlier
+
+
+class _LiveLog(SessionLog):
+    last_warning: str | None = None
+
+    def warn(self, t: float, message: str) -> None:
+        super().warn(t, message)
+        self.last_warning = message
+
+
+class StudyLiveSession(LiveSession):
+    def __init__(
+        self,
+        plan: StudyPlan,
+        records: StudyRecords,
+        *,
+        name: str,
+        viewer_port: int = 8100,
+        queue_size: int = 256,
+        world_config=None,
+        finished_linger: float = FINISHED_LINGER,
+    ):
+        super().__init__(self._make_world, name=name, viewer_port=viewer_port, queue_size=queue_size)
+        self.plan, self.records = plan, records
+        self.finished_linger = finished_linger
+        self._world_config = world_config
+        self.record = records.open_session(plan)  # the rows exist (status created) before the thread runs
+        self.outcome: str | None = None  # completed | aborted | failed
+        self.learner_source = ""
+        self.results: list[dict[str, Any]] = []
+        self._session = self._clock = self._participant = self._log = None
+        self._ready = threading.Event()
+        self._waiting = False
+        self._ticks = 0
+
+    # -- control (any thread) -------------------------------------------------------------------------
+    def stop(self, timeout: float = 10.0) -> None:
+        self._stop.set()
+        session = self._session
+        if session is not None:
+            session.stop_requested.set()
+        super().stop(timeout)
+
+    def ready(self) -> bool:
+        """The participant starts the round they are waiting at; False when no round is waiting."""
+        if not self._waiting:
+            return False
+        self._ready.set()
+        return True
+
+    # -- the session thread ---------------------------------------------------------------------------
+    def _make_world(self):
+        from sim.world import World, WorldConfig
+
+        world = World(self._world_config or WorldConfig())
+        first = self.plan.schedule.episodes[0]
+        world.reset(self.plan.protocol.scenario, 0, person_present=first.person_present)
+        return world
+
+    def _viewer_options(self) -> dict[str, Any]:
+        return {"instructions": self.plan.protocol.instructions, "on_ready": self.ready if self.plan.paced else None}
+
+    def _loop(self) -> None:
+        while self.state == "ready" and not self._stop.is_set():
+            self._show_status()
+            self._wake.wait(0.2)
+        if self._stop.is_set():
+            return
+        self._run_study()
+        if self.outcome != "completed" or self._stop.is_set():
+            return
+        with self._lock:
+            if self.state in ("running", "paused"):
+                self.state = "finished"
+        self._show_status()
+        self._stop.wait(self.finished_linger)
+
+    def _run_study(self) -> None:
+        from studies.recording.writer import SessionRecorder
+        from studies.session import Session
+        from studies.session_log import LogRates
+
+        world, plan, ps = self.world, self.plan, self.plan.schedule
+        learner, self.learner_source = self.records.make_learner(plan)
+        self._participant = LiveParticipant(ps.code, self.inputs, self._wait_for_participant if plan.paced else None)
+        self._clock = PacedClock()
+        metadata = self.records.metadata(plan, self.record, world, self.name)
+        try:
+            self.records.mark(self.record, "running")
+            with SessionRecorder.open(self.record.mcap_path, metadata) as recorder:
+                self._log = _LiveLog(recorder, world, ps.code, plan.protocol.learner.kind, LogRates())
+                session = Session(
+                    world, learner, self._participant, ps, plan.protocol.scenario, self._log, self._clock,
+                    plan.seed, self._episode_ended, self._on_tick,
+                )  # fmt: skip
+                self._session = session
+                if self._stop.is_set():
+                    session.stop_requested.set()
+                session.run()
+            self.outcome = "completed" if session.finished else "aborted"
+        except BaseException:
+            self.outcome = "failed"
+            raise
+        finally:
+            self._mark("completed" if self.outcome == "completed" else "aborted")
+            self._show_status()
+
+    def _on_tick(self, world, status: str) -> None:
+        """After every control step (the Session's thread): counters, pause, 30 Hz frames, the panel."""
+        clock = self._clock
+        self._step_ms += 0.02 * ((time.perf_counter() - clock.resumed_at) * 1e3 - self._step_ms)
+        self.steps += 1
+        self.robot_status = status
+        session, participant = self._session, self._participant
+        self.rejected = session.dropped_inputs
+        self.applied = participant.taken - session.dropped_inputs
+        self.last_rejection = self._log.last_warning
+        self.late = clock.late_ticks
+        if self.state == "paused" and not self._stop.is_set():
+            self._hold(world)
+        self._ticks += 1
+        if self._ticks % PUBLISH_EVERY == 0:
+            t0 = time.perf_counter()
+            self._publish()
+            clock.frame_pending = True
+            self._publish_ms += 0.1 * ((time.perf_counter() - t0) * 1e3 - self._publish_ms)
+        if self._ticks % STATUS_EVERY == 0:
+            self._show_status()
+
+    def _hold(self, world) -> None:
+        """Paused: block here (the world is not stepped) until resumed or stopped; then re-anchor the clock."""
+        self._mark("paused")
+        self._publish()
+        self._show_status()
+        while self.state == "paused" and not self._stop.is_set():
+            self._wake.wait(0.2)
+        if not self._stop.is_set():
+            self._mark("running")
+        self._clock.start(float(world.data.time))
+
+    def _wait_for_participant(self, episode) -> None:
+        """A paced session: hold each episode, its world just reset, until the participant starts it."""
+        self._ready.clear()
+        try:
+            self._publish()  # the new round's scene
+            self.viewer.show_ready(True)
+            self._waiting = True
+            self._show_status()
+            while not self._stop.is_set() and not (self._ready.is_set() and self.state == "running"):
+                self._stop.wait(0.05)
+        finally:
+            self._waiting = False
+            self.viewer.show_ready(False)
+        self.inputs.clear()  # what was done to a frozen scene does not carry into the round
+
+    def _episode_ended(self, result, checkpoint) -> None:
+        self.records.episode_ended(self.record, result, checkpoint)
+        self.results.append(
+            {
+                "phase": result.phase,
+                "index": result.index,
+                "outcome": result.outcome,
+                "reward": result.reward,
+                "success": result.success,
+                "duration": round(result.duration, 3),
+            }
+        )
+
+    def _mark(self, status: str) -> None:
+        try:
+            self.records.mark(self.record, status)
+        except Exception:  # the database going away must not stop the participant's session
+            log.exception(
+                "session %s: could not mark database session %s %s", self.name, self.record.session_id, status
+            )
+
+    def _teardown(self) -> None:
+        if self.record.status not in FINAL:  # never started, or failed to start
+            self._mark("aborted")
+        super()._teardown()
+
+    # -- what others see ------------------------------------------------------------------------------
+    def _round(self) -> tuple[int, int, str]:
+        episodes = self.plan.schedule.episodes
+        session = self._session
+        cursor = session.cursor if session is not None else 0
+        phase = episodes[min(cursor, len(episodes) - 1)].phase
+        return min(cursor + 1, len(episodes)), len(episodes), phase
+
+    def _status_text(self) -> str:
+        k, n, phase = self._round()
+        t = self._snapshot.get("sim_time", 0.0)
+        head = f"**{self.robot.capitalize()}** · {self.state} · {t:.1f} s\n\nRound {k} of {n} · {phase}"
+        if self.state == "running" and self._waiting:
+            words = "Press **Start the round** when you are ready."
+        elif self.state == "running":
+            words = f"The robot: {self.robot_status}" if self.robot_status else ""
+        else:
+            words = STATE_WORDS.get(self.state, "")
+        return f"{head}\n\n{words}"
+
+    def _extra_status(self) -> dict[str, Any]:
+        plan, rec, clock = self.plan, self.record, self._clock
+        k, n, phase = self._round()
+        return {
+            "study": {
+                "protocol": plan.protocol.name,
+                "protocol_hash": plan.protocol.hash,
+                "seed": plan.seed,
+                "study": plan.study_name,
+                "participant": plan.schedule.code,
+                "role": plan.schedule.role,
+                "episode": k,
+                "episodes": n,
+                "phase": phase,
+                "paced": plan.paced,
+                "waiting_for_participant": self._waiting,
+                "learner": plan.protocol.learner.kind,
+                "learner_state": self.learner_source,
+                "learner_status": self.robot_status,
+                "db_session": rec.session_id,
+                "db_status": rec.status,
+                "outcome": self.outcome,
+                "mcap": str(rec.mcap_path),
+                "results": list(self.results),
+                "ticks": clock.ticks if clock else 0,
+                "late_ticks": clock.late_ticks if clock else 0,
+                "frames": clock.frames if clock else 0,
+                "late_frames": clock.late_frames if clock else 0,
+            }
+        }
