@@ -11,6 +11,10 @@ Pause blocks inside `on_tick` and re-anchors the clock on resume, so the clock d
 Stop sets `stop_requested`: the episode under way ends as `stopped`, the recording is closed and the
 session row marked `aborted` (`completed` when every episode ran). A crash does the same and fails only
 this session. After the last episode the viewer stays up (`finished`) with a thank-you until stopped.
+
+A `paced` session holds each episode, its world just reset, until the participant presses "Start the
+round" (or `POST /api/sessions/{id}/ready`); the hold is in the participant source's `begin_episode`,
+before the Session re-anchors its clock, so the loop itself is unchanged.
 """
 
 from __future__ import annotations
@@ -129,7 +133,8 @@ class StudyLiveSession(LiveSession):
                 if self._stop.is_set():
                     session.stop_requested.set()
                 session.run()
-            self.outcome = "completed" if session.finished else "aborted"
+            cut_short = any(r.outcome == "stopped" for r in session.results)  # a stop in the last episode too
+            self.outcome = "completed" if session.finished and not cut_short else "aborted"
         except BaseException:
             self.outcome = "failed"
             raise
@@ -179,6 +184,8 @@ class StudyLiveSession(LiveSession):
             self._waiting = True
             self._show_status()
             while not self._stop.is_set() and not (self._ready.is_set() and self.state == "running"):
+                if self.state == "paused":
+                    self._hold(self.world)
                 self._stop.wait(0.05)
         finally:
             self._waiting = False
