@@ -107,7 +107,9 @@ def _bilinear(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> tuple[np.n
     r0, c0 = np.clip(r0, 0, H - 2), np.clip(c0, 0, W - 2)
     fr, fc = (rows - r0)[..., None], (cols - c0)[..., None]
     f = img.astype(np.float32)
-    out = (f[r0, c0] * (1 - fr) + f[r0 + 1, c0] * fr) * (1 - fc) + (f[r0, c0 + 1] * (1 - fr) + f[r0 + 1, c0 + 1] * fr) * fc
+    left = f[r0, c0] * (1 - fr) + f[r0 + 1, c0] * fr
+    right = f[r0, c0 + 1] * (1 - fr) + f[r0 + 1, c0 + 1] * fr
+    out = left * (1 - fc) + right * fc
     return out, valid
 
 

@@ -18,10 +18,10 @@ import numpy as np
 
 from learning.control_basis_images import (
     CAMERA_IN_BODY,
-    _cross,
     BackgroundModel,
     PinholeCamera,
     Segment,
+    _cross,
     camera_pose,
     dilate,
     find_segments,
@@ -185,7 +185,8 @@ class Perception:
             return None
         key = (cam, W, H)
         if key not in self._warps:
-            self._warps[key] = rotation_warp(self.kinematics, PinholeCamera(W, H, self.config.fovy_deg), self.config.cameras[cam])
+            pinhole = PinholeCamera(W, H, self.config.fovy_deg)
+            self._warps[key] = rotation_warp(self.kinematics, pinhole, self.config.cameras[cam])
         return self._warps[key]
 
     def _self_mask(self, cam: str, camera: PinholeCamera, head, joints, ys, xs) -> np.ndarray:
@@ -329,7 +330,8 @@ class Perception:
     def perceive(self, frame: Any) -> Percept:
         cfg = self.config
         head = np.asarray(frame.joint_pos["head"], float)
-        self._joint_log.append((float(frame.time), {g: np.asarray(q, float).copy() for g, q in frame.joint_pos.items()}))
+        joints = {g: np.asarray(q, float).copy() for g, q in frame.joint_pos.items()}
+        self._joint_log.append((float(frame.time), joints))
         if frame.images and frame.image_time != self._last_image_time:
             # Images may be older than the joint readings (10 Hz against 100 Hz): use the joints of their time.
             t = frame.time if frame.image_time is None else frame.image_time
