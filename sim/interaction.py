@@ -13,6 +13,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+MIN_MOVE_INTERVAL = 0.01  # [s] a hand's target rate is taken over at least one control step
+HAND_MEMORY = 0.1  # [s] with no new target for this long the hand is taken to be still
+
 
 @dataclass
 class GrabState:
@@ -23,6 +26,8 @@ class GrabState:
     localmass: float  # effective mass at the grab point [kg]
     groups: tuple[str, ...]  # actuator groups in teach mode
     orientation: np.ndarray | None = None  # wxyz the hand holds the body at, if it does
+    hand_velocity: np.ndarray | None = None  # [m/s] how fast the hand itself moves (target's rate)
+    moved_at: float = 0.0  # [s] simulated time of the last target update
 
 
 class HumanHand:
@@ -59,6 +64,8 @@ class HumanHand:
         R = d.xmat[bid].reshape(3, 3)
         localpos = R.T @ (point - d.xpos[bid])
         self.grab = GrabState(body, bid, localpos, target.copy(), self._effective_mass(bid, point), groups)
+        self.grab.hand_velocity = self._point_velocity(bid, point)
+        self.grab.moved_at = float(d.time)
         self._pert.select = bid
         self._pert.localpos[:] = localpos
         self._pert.localmass = self.grab.localmass
@@ -88,7 +95,10 @@ class HumanHand:
 
     def move(self, target: np.ndarray, orientation: np.ndarray | None = None) -> None:
         if self.grab is not None:
-            self.grab.target = target.copy()
+            g, now = self.grab, float(self._d.time)
+            dt = max(now - g.moved_at, MIN_MOVE_INTERVAL)
+            g.hand_velocity = (target - g.target) / dt
+            g.target, g.moved_at = target.copy(), now
             if orientation is not None:
                 self._hold(orientation)
 
@@ -141,6 +151,18 @@ class HumanHand:
         self._pert.refselpos[:] = ref
         d.xfrc_applied[g.body_id] = 0.0
         mujoco.mjv_applyPerturbForce(self._m, d, self._pert)
+        # MuJoCo damps the grabbed point's absolute velocity; a hand damps it relative to its own motion,
+        # so taking hold of a moving arm, or moving along with it, does not brake it dead.
+        if g.hand_velocity is not None and d.time - g.moved_at <= HAND_MEMORY:
+            extra = np.sqrt(self._m.vis.map.stiffness) * g.localmass * g.hand_velocity
+            d.xfrc_applied[g.body_id, :3] += extra
+            d.xfrc_applied[g.body_id, 3:] += np.cross(point - d.xipos[g.body_id], extra)
+
+    def _point_velocity(self, bid: int, point: np.ndarray) -> np.ndarray:
+        """Linear velocity [m/s] of a point fixed to body `bid`, world frame."""
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(self._m, self._d, mujoco.mjtObj.mjOBJ_BODY, bid, vel, 0)
+        return vel[3:] + np.cross(vel[:3], point - self._d.xpos[bid])
 
     def grab_point(self) -> np.ndarray | None:
         g = self.grab

@@ -328,6 +328,8 @@ class World:
                 "localmass": g.localmass,
                 "groups": list(g.groups),
                 "orientation": None if g.orientation is None else g.orientation.tolist(),
+                "hand_velocity": None if g.hand_velocity is None else g.hand_velocity.tolist(),
+                "moved_at": g.moved_at,
             }
         )
         return WorldState(
@@ -366,6 +368,9 @@ class World:
                 qadr,
                 None if held is None else np.array(held),
             )
+            velocity = g.get("hand_velocity")
+            self.hand.grab.hand_velocity = None if velocity is None else np.array(velocity)
+            self.hand.grab.moved_at = float(g.get("moved_at", 0.0))
         mujoco.mj_forward(m, d)
 
 

@@ -99,8 +99,9 @@ class KinestheticTeacher:
         yield [Release()]
         yield from self._wait(0.5)
 
-    def _guide(self, view: PersonView, tcp_goal, quat) -> Iterator[list[HumanInput]]:
-        """Move the held wrist so that the TCP reaches `tcp_goal` with the gripper at `quat`."""
+    def _guide(self, view: PersonView, tcp_goal, quat, watch: str | None = None) -> Iterator[list[HumanInput]]:
+        """Move the held wrist so that the TCP reaches `tcp_goal` with the gripper at `quat`; when
+        `watch` names an object (the can being carried), the final nudges bring that object there."""
         if quat is None:  # holding only a point: the gripper points where it points
             axis = view.body_axes(WRIST)[:, 2]
         else:
@@ -115,8 +116,11 @@ class KinestheticTeacher:
         # Then, as a person would, look where the gripper is and nudge the hand until it is there.
         hand = goal.copy()
         for _ in range(int(1.0 / self.dt)):
-            tcp = view.body_position(WRIST) + view.body_axes(WRIST)[:, 2] * TOOL
-            error = np.asarray(tcp_goal, dtype=float) - tcp
+            if watch is None:
+                seen = view.body_position(WRIST) + view.body_axes(WRIST)[:, 2] * TOOL
+            else:
+                seen = view.object_position(watch)
+            error = np.asarray(tcp_goal, dtype=float) - seen
             if np.linalg.norm(error) < 0.004:
                 break
             hand = hand + 0.05 * error
@@ -130,8 +134,13 @@ class KinestheticTeacher:
         return [Grab(WRIST, tuple(p), tuple(p), tuple(q))]
 
     def _demonstrate(self, can: str, box: str, view: PersonView) -> Iterator[list[HumanInput]]:
+        yield [Press("gripper")]  # make sure the gripper is open before showing the grasp
+        yield from self._wait(0.5)
         yield self._take_wrist(view)
         down = gripper_quat(0.0)
+        here = view.body_position(WRIST) + view.body_axes(WRIST)[:, 2] * TOOL
+        if here[2] < CAN_GRASP_Z + 0.2:  # the gripper is low, maybe by the can: lift it clear first
+            yield from self._guide(view, (here[0] - 0.08, here[1], CAN_GRASP_Z + 0.25), gripper_quat(_yaw(here[:2])))
         yield from self._guide(view, (PICKUP[0] - 0.10, PICKUP[1], CAN_GRASP_Z + 0.15), down)
         yield from self._guide(view, (PICKUP[0], PICKUP[1], CAN_GRASP_Z), down)
         yield from self._wait(1.0)  # the grasp reflex closes the gripper on the can
@@ -153,9 +162,9 @@ class KinestheticTeacher:
         # position" (002 §III): the teacher shows the way back to rest, which closes the loop.
         here = view.body_position(WRIST)
         yield from self._guide(
-            view, (here[0] + 0.1, here[1] * 0.5, REST_TCP[2] - 0.1), gripper_quat(_yaw(here[:2]), 0.3)
+            view, (here[0] + 0.1, here[1] * 0.5, REST_TCP[2] - 0.1), hold(gripper_quat(_yaw(here[:2]), 0.3))
         )
-        yield from self._guide(view, REST_TCP, gripper_quat(0.0, 0.0))
+        yield from self._guide(view, REST_TCP, hold(gripper_quat(0.0, 0.0)))
         yield [Release()]
 
     def _teach(self, can: str, box: str, view: PersonView) -> Iterator[list[HumanInput]]:
