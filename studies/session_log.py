@@ -6,12 +6,14 @@ at `image_hz`; every human input, learner decision and study event as it happens
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from sim.inputs import HumanInput, input_to_dict
+from sim.inputs import Drag, HumanInput, input_to_dict
 from sim.world import World
 from studies.recording.channels import (
     TOPIC_HUMAN_INPUTS,
@@ -40,6 +42,10 @@ class SessionLog:
             names += [world.model.joint(int(world.model.actuator_trnid[a, 0])).name for a in g.actuators]
         self._joint_names = names
         self._robot = world.scenario.robot
+        self._drag_prefix = (json.dumps({"participant": participant, "kind": "drag"})[:-1] + ', "target": [').encode()
+        self._joint_prefix = (
+            json.dumps({"robot": self._robot, "names": names}, separators=(",", ":"))[:-1] + ',"position":['
+        ).encode()
         # Every episode restarts the world's clock; the recording's timeline is the session's, so each
         # episode is written at `offset` + its simulated time.
         self.offset = 0.0
@@ -53,13 +59,26 @@ class SessionLog:
     def tick(self, obs) -> None:
         t = self.offset + obs.time
         if t >= self._next["joint"] - 1e-9:
-            position = np.concatenate(list(obs.joint_pos.values())).tolist()
-            velocity = np.concatenate(list(obs.joint_vel.values())).tolist()
-            self.recorder.write_json(
-                TOPIC_JOINT_STATES,
-                t,
-                {"robot": self._robot, "names": self._joint_names, "position": position, "velocity": velocity},
-            )
+            position = np.concatenate(list(obs.joint_pos.values()))
+            velocity = np.concatenate(list(obs.joint_vel.values()))
+            if np.isfinite(position).all() and np.isfinite(velocity).all():
+                # Fixed shape: the JSON is a prefix and two number lists, no json.dumps (repr of a float
+                # is valid JSON and round-trips exactly).
+                body = b'],"velocity":['.join(
+                    (",".join(map(repr, position.tolist())).encode(), ",".join(map(repr, velocity.tolist())).encode())
+                )
+                self.recorder.write_json_bytes(TOPIC_JOINT_STATES, t, self._joint_prefix + body + b"]}")
+            else:  # never reached by a sane world; keep the message valid JSON (NaN becomes an error there)
+                self.recorder.write_json(
+                    TOPIC_JOINT_STATES,
+                    t,
+                    {
+                        "robot": self._robot,
+                        "names": self._joint_names,
+                        "position": position.tolist(),
+                        "velocity": velocity.tolist(),
+                    },
+                )
             self._next["joint"] = t + 1.0 / self.rates.joint_hz
         if t >= self._next["tf"] - 1e-9:  # static bodies were written with the scene
             self.recorder.write_transforms(t, self.world.poses(moving_only=True))
@@ -73,6 +92,11 @@ class SessionLog:
     def inputs(self, t: float, events: list[HumanInput]) -> None:
         t += self.offset
         for e in events:
+            if type(e) is Drag and e.orientation is None and all(map(math.isfinite, e.target)):
+                # The commonest input, many a second while a hand moves: written without json.dumps.
+                data = self._drag_prefix + ",".join(map(repr, map(float, e.target))).encode() + b"]}"
+                self.recorder.write_json_bytes(TOPIC_HUMAN_INPUTS, t, data)
+                continue
             self.recorder.write_json(TOPIC_HUMAN_INPUTS, t, {"participant": self.participant, **input_to_dict(e)})
 
     def decision(self, t: float, decision: dict[str, Any]) -> None:

@@ -288,6 +288,16 @@ class SessionRecorder:
         channel.log(_dumps(payload), log_time=ns)
         self._wrote()
 
+    def write_json_bytes(self, topic: str, t: float, data: bytes) -> None:
+        """One message on a JSON channel from already-encoded JSON (the caller guarantees it is valid):
+        for fixed-shape messages written at high rate, such as joint states, where `json.dumps` would be
+        most of the recording's cost."""
+        channel = self._json.get(topic)
+        if channel is None:
+            raise RecordingError(f"unknown JSON topic {topic!r}; valid topics: {', '.join(ch.JSON_CHANNELS)}")
+        channel.log(data, log_time=self._check_open(t))
+        self._wrote()
+
     def flush(self) -> None:
         """End the current chunk and fsync: everything written so far survives a crash or power loss."""
         self._check_open()
