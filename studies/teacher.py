@@ -183,7 +183,12 @@ class KinestheticTeacher:
                 p = view.body_position(WRIST)
                 yield [Grab(WRIST, tuple(p), tuple(p))]
                 self._last_drop[can] = None  # until the robot drops it in `box` by itself
-                yield from self._carry_to_box(can, box, view, hold_orientation=False)
+                for _ in range(int(0.3 / self.dt)):  # move with the arm, bringing it to a stop
+                    yield [Drag(tuple(view.body_position(WRIST)))]
+                q = np.zeros(4)  # then close the hand around the wrist as it now is
+                mujoco.mju_mat2Quat(q, view.body_axes(WRIST).flatten())
+                yield [Drag(tuple(view.body_position(WRIST)), tuple(float(v) for v in q))]
+                yield from self._carry_to_box(can, box, view)
                 return
             if pos[2] > CAN_GRASP_Z + 0.08 and lifted_at is None:
                 lifted_at = view.time
