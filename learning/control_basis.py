@@ -59,6 +59,8 @@ class QuiescenceDetector:
 
     1 when φ ≤ `tolerance`, or when |dφ/dt| < `rate_threshold` for `settle_steps` steps after the first
     `min_steps` (so that a servo's start-up lag does not read as quiescence); 0 otherwise while running.
+    With `release`, a converged controller stays 1 until φ exceeds it (a tracker that keeps its feature
+    near the centre while the arm moves below it has not lost it).
     """
 
     def __init__(
@@ -68,9 +70,11 @@ class QuiescenceDetector:
         rate_threshold: float = 0.0,
         settle_steps: int = 10,
         min_steps: int = 20,
+        release: float | None = None,
     ):
         self.dt, self.tolerance, self.rate_threshold = dt, tolerance, rate_threshold
         self.settle_steps, self.min_steps = settle_steps, min_steps
+        self.release = release  # once converged, stays so while φ ≤ release (hysteresis; None: none)
         self.predicate = Predicate.NOT_RUNNING
         self.potential: float | None = None
         self.rate: float | None = None  # dφ/dt [units of φ / s]
@@ -98,7 +102,8 @@ class QuiescenceDetector:
         quiet = self.rate is not None and abs(self.rate) < self.rate_threshold
         self._quiet = self._quiet + 1 if quiet else 0
         settled = self._steps >= self.min_steps and self._quiet >= self.settle_steps
-        converged = potential <= self.tolerance or settled
+        held = self.release is not None and self.predicate is Predicate.CONVERGED and potential <= self.release
+        converged = potential <= self.tolerance or settled or held
         self.predicate = Predicate.CONVERGED if converged else Predicate.DESCENDING
         return self.predicate
 
@@ -223,12 +228,15 @@ class Composite(Controller):
         subordinate: Controller,
         projector_damping: float = 0.0,
         task_priority: bool = False,
+        detector: QuiescenceDetector | None = None,
     ):
         if superior.effector != subordinate.effector:
             raise ControlBasisError(
                 f"composition needs one effector, got {superior.effector!r} and {subordinate.effector!r}"
             )
-        super().__init__(f"{subordinate.name}◁{superior.name}", superior.effector, superior.detector)
+        # The predicate is the superior's, unless the composition reports its subordinate's (`detector`):
+        # a posture-like objective kept above the task it shapes (the hand's roll above the reach).
+        super().__init__(f"{subordinate.name}◁{superior.name}", superior.effector, detector or superior.detector)
         self.superior, self.subordinate, self.projector_damping = superior, subordinate, projector_damping
         self.task_priority = task_priority
 
@@ -309,7 +317,7 @@ class ForceController(Controller):
         side: str,
         detector: QuiescenceDetector,
         reference: float = 1.0,
-        contact: float = 0.2,
+        contact: float = 1.0,  # [N]: a finger swinging fast reads up to ~0.7 N of its own inertia
         stiffness: float = 10.0,
         gain: float = 1.0,
     ):

@@ -51,6 +51,26 @@ def dilate(mask: np.ndarray, steps: int = 1) -> np.ndarray:
     return mask
 
 
+def downsample(img: np.ndarray, width: int) -> tuple[np.ndarray, int]:
+    """`img` block-averaged by the integer factor k that brings its width nearest `width`, and k."""
+    H, W = img.shape[:2]
+    k = max(1, int(round(W / width)))
+    if k == 1:
+        return img, 1
+    h, w = H // k, W // k
+    acc = np.zeros((h, w, img.shape[2]), np.uint32)
+    for i in range(k):
+        for j in range(k):
+            acc += img[i : h * k : k, j : w * k : k]
+    return ((acc + k * k // 2) // (k * k)).astype(np.uint8), k
+
+
+def erode(mask: np.ndarray, steps: int = 1) -> np.ndarray:
+    for _ in range(steps):
+        mask = _cross(mask, True)
+    return mask
+
+
 def foreground_mask(image, background, valid=None, threshold: float = 30.0, opening: bool = True) -> np.ndarray:
     """Pixels whose colour differs from the background by more than `threshold` in some channel; the
     opening (erode, then dilate, with a 3×3 cross) drops one-pixel lines along edges, which a background
@@ -128,6 +148,7 @@ class BackgroundModel:
         self.views: dict[tuple[str, int, int], list[np.ndarray]] = {}
         self.heads: dict[tuple[str, int, int], np.ndarray] = {}  # the head (pan, tilt) of the first view
         self._median: dict[tuple[str, int, int], np.ndarray] = {}
+        self._warped: dict[str, tuple] = {}  # camera -> (key and head, the warped view): the last query
 
     def key(self, camera: str, head) -> tuple[str, int, int]:
         return (camera, *(int(round(float(q) / self.resolution)) for q in head[:2]))
@@ -144,6 +165,7 @@ class BackgroundModel:
         self.views.setdefault(k, []).append(np.asarray(image, np.uint8).copy())
         del self.views[k][: -self.max_views]
         self._median.pop(k, None)
+        self._warped.clear()
 
     def background(
         self, camera: str, head, focal: float, warp: Warp | None = None
@@ -163,9 +185,11 @@ class BackgroundModel:
             self._median[k] = np.median(np.stack(self.views[k]), axis=0).astype(np.uint8)
         img = self._median[k]
         if warp is not None:
-            rows, cols = warp(stored[i], head)
-            out, valid = _bilinear(img, rows, cols)
-            return out, valid
+            # A still head asks for the same view again and again (tracking converged): warp it once.
+            memo = (k, *np.round(head, 5))
+            if self._warped.get(camera, (None,))[0] != memo:
+                self._warped[camera] = (memo, _bilinear(img, *warp(stored[i], head)))
+            return self._warped[camera][1]
         H, W = img.shape[:2]
         du, dv = int(round(focal * delta[i][0])), int(round(-focal * delta[i][1]))
         uu, vv = np.arange(W) - du, np.arange(H) - dv  # current (v, u) shows stored (v − dv, u − du)

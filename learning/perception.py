@@ -16,14 +16,16 @@ from typing import Any
 
 import numpy as np
 
+from learning.control_basis_body import body_mask, self_points
 from learning.control_basis_images import (
     CAMERA_IN_BODY,
     BackgroundModel,
     PinholeCamera,
     Segment,
-    _cross,
     camera_pose,
     dilate,
+    downsample,
+    erode,
     find_segments,
     foreground_mask,
     label_components,
@@ -51,52 +53,11 @@ __all__ = [
 ]
 
 TIPS = tuple(f"{s}_hand_f{i}" for s in ("left", "right") for i in (1, 2, 3))
-BLOB = ("u", "v", "area", "var1", "var2", "x", "y", "z")  # per segment: moments (normalised units), 3D [m]
+# Per segment: its position in Dexter's frame [m], then its image moments (normalised units). Positions
+# come first: Algorithm 1 breaks near-ties by order, and a stereo pair's image coordinates and areas are
+# also depth cues (the left camera's u of a fixated ball is half its disparity), but in the head's frame.
+BLOB = ("x", "y", "z", "u", "v", "area", "var1", "var2")
 FEATURE_NAMES = (*(f"obj_{k}" for k in BLOB), *(f"other_{k}" for k in BLOB), "n_segments", *(f"tip_{t}" for t in TIPS))
-# The arm's links as a chain of body origins and the radius around each segment [m] (sim/models/wam.py's
-# link radii, rounded up); the hand is a ball around the palm that holds the open fingers too.
-ARM_CHAIN = tuple(f"wam_link{i}" for i in range(1, 8)) + ("hand_palm",)
-ARM_RADII = (0.10, 0.08, 0.06, 0.055, 0.05, 0.055, 0.055)
-HAND_CENTRE, HAND_RADIUS = (0.0, 0.0, 0.07), 0.19
-BASE_POINTS = ((0.08, 0.0, -0.08), (0.08, 0.0, -0.26))  # the WAM base housing below each shoulder
-BASE_RADIUS = 0.17
-
-
-def downsample(img: np.ndarray, width: int) -> tuple[np.ndarray, int]:
-    """`img` block-averaged by the integer factor k that brings its width nearest `width`, and k."""
-    H, W = img.shape[:2]
-    k = max(1, int(round(W / width)))
-    if k == 1:
-        return img, 1
-    h, w = H // k, W // k
-    blocks = img[: h * k, : w * k].reshape(h, k, w, k, -1).astype(np.float32)
-    return blocks.mean(axis=(1, 3)).round().astype(np.uint8), k
-
-
-def _erode(mask: np.ndarray) -> np.ndarray:
-    return _cross(mask, True)
-
-
-def self_points(kinematics: Any, joint_pos: dict[str, np.ndarray], spacing: float = 0.03):
-    """Points along both arms (and their radii [m]) at these joint angles, world frame: the robot's body as
-    its cameras may see it."""
-    points, radii = [], []
-    for side in ("left", "right"):
-        arm = np.asarray(joint_pos.get(f"{side}_arm", np.zeros(7)), float)
-        joints = {f"{side}_wam_j{i + 1}": float(q) for i, q in enumerate(arm)}
-        chain = [kinematics.position(f"{side}_{b}", joints) for b in ARM_CHAIN]
-        shoulder = chain[0]
-        for off in BASE_POINTS:
-            points.append(shoulder + off)
-            radii.append(BASE_RADIUS)
-        for a, b, r in zip(chain[:-1], chain[1:], ARM_RADII, strict=True):
-            n = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
-            for s in np.linspace(0.0, 1.0, n + 1):
-                points.append(a + (b - a) * s)
-                radii.append(r)
-        points.append(kinematics.position(f"{side}_hand_palm", joints, HAND_CENTRE))
-        radii.append(HAND_RADIUS)
-    return np.array(points), np.array(radii)
 
 
 def fingertip_responses(fingertip_force: dict[str, np.ndarray]) -> dict[str, float]:
@@ -121,8 +82,8 @@ class PerceptionConfig:
     learn_background: bool = True  # one view per head configuration per episode into the median
     background_offset: float = 0.2  # [rad] farthest stored head configuration a view may be warped from
     mask_self: bool = True  # the robot's own arms are never "other" regions (needs kinematics)
-    contact_force: float = 0.5  # [N] a tactile event starts above this...
-    release_force: float = 0.2  # ... and can recur once the hand's largest tip force fell below this
+    contact_force: float = 1.5  # [N] on two tips, a tactile event starts (a finger swinging open reads ~0.7)...
+    release_force: float = 0.5  # ... and can recur once the second largest tip force fell below this
     position_smoothing: float = 0.2  # weight of a new triangulation in the running estimate
     position_jump: float = 0.1  # [m] a triangulation this far from the estimate restarts it (moved)
     ray_gap: float = 0.01  # [m] two views' rays must pass this near their triangulated point
@@ -174,7 +135,8 @@ class Perception:
         """Add the frame's images as background views at its head configuration; trusted: of the empty scene.
         Where the arms were in these views is remembered: once they move, what they hid is no new region."""
         if self.kinematics is not None and self.config.mask_self:
-            self._background_self = self_points(self.kinematics, frame.joint_pos)
+            arms = {g: np.asarray(q, float).copy() for g, q in frame.joint_pos.items() if g.endswith("_arm")}
+            self._background_self = (arms, *self_points(self.kinematics, frame.joint_pos))
         for cam, img in frame.images.items():
             if cam in self.config.cameras:
                 small = downsample(img, self.config.process_width)[0]
@@ -196,17 +158,14 @@ class Perception:
         if self._self_cache is None:
             points, radii = self_points(self.kinematics, joints)
             if self._background_self is not None:
-                points = np.concatenate((points, self._background_self[0]))
-                radii = np.concatenate((radii, self._background_self[1]))
+                arms, bg_points, bg_radii = self._background_self
+                moved = any(np.abs(np.asarray(joints.get(g, q), float) - q).max() > 1e-3 for g, q in arms.items())
+                if moved:  # where the arms were in the background views shows something else now
+                    points, radii = np.concatenate((points, bg_points)), np.concatenate((radii, bg_radii))
             self._self_cache = points, radii
         points, radii = self._self_cache
         R, p = camera_pose(self.kinematics, head, self.config.cameras[cam])
-        pc = (points - p) @ R
-        ok = pc[:, 2] > 0.05
-        uv = camera.focal * pc[ok, :2] / pc[ok, 2:3] + (camera.width / 2, camera.height / 2)
-        r = camera.focal * radii[ok] / pc[ok, 2]
-        d2 = (xs[:, None] + 0.5 - uv[None, :, 0]) ** 2 + (ys[:, None] + 0.5 - uv[None, :, 1]) ** 2
-        return (d2 <= (r**2)[None, :]).any(axis=1)
+        return body_mask(points, radii, R, p, camera)[ys, xs]
 
     def _segment(self, frame: Any, head: np.ndarray, joints) -> tuple[dict, dict, dict, np.ndarray | None]:
         cfg = self.config
@@ -225,7 +184,7 @@ class Perception:
                 segs[cam] = []
                 continue
             raw = foreground_mask(img, *bg, cfg.threshold, opening=False)
-            fg = dilate(_erode(raw)) & raw
+            fg = dilate(erode(raw)) & raw
             orange = self._orange(img)
             min_px = max(2, int(cfg.min_area * H * W))
             near_ball = dilate(fg & orange, 2)
@@ -235,7 +194,9 @@ class Perception:
             balls = find_segments(ball_mask, img, min_px)
             if ball_mask[[0, -1]].any() or ball_mask[:, [0, -1]].any():
                 self._occluded.add(cam)  # cut by the image's border: its centroid is not its centre
-            rest = fg & ~near_ball
+            # Other regions: the foreground opened twice over, so that the one- and two-pixel seams a
+            # warped background leaves along near edges (the camera is not on the head's axes) go.
+            rest = dilate(erode(raw, 2), 2) & raw & ~near_ball
             ys, xs = np.nonzero(rest)
             mine = self._self_mask(cam, camera, head, joints, ys, xs)
             rest[ys[mine], xs[mine]] = False
@@ -340,11 +301,11 @@ class Perception:
             self._last_image_time = frame.image_time
             self._visual = self._segment(frame, image_head, self._image_joints)
             for role, found in (("object", self._visual[1]), ("other", self._visual[2])):
-                self._remember(role, found)
                 p = self._triangulate(role, image_head, found)
-                partial = role == "object" and p is not None
-                if partial and (self._occluded or not self._complete(image_head, found, p)):
-                    continue  # a partly hidden ball's centroid is not its centre: keep the estimate
+                checked = role == "object" and found and self.kinematics is not None
+                if checked and (p is None or self._occluded or not self._complete(image_head, found, p)):
+                    continue  # a partly hidden ball's centroid is not its centre, nor its moments its own
+                self._remember(role, found)
                 if p is not None:
                     self._fuse(role, p)
             key = self.background.key("", image_head)[1:]
@@ -364,7 +325,8 @@ class Perception:
         tips = fingertip_responses(frame.fingertip_force)
         tactile = 0
         for side in self._touching:
-            peak = max(tips[f"{side}_hand_f{i}"] for i in (1, 2, 3))
+            # A touch is felt on two fingertips at once: one finger brushing the ball (or the table) is not.
+            peak = sorted(tips[f"{side}_hand_f{i}"] for i in (1, 2, 3))[-2]
             if not self._touching[side] and peak > cfg.contact_force:
                 self._touching[side], tactile = True, tactile + 1
             elif peak < cfg.release_force:
@@ -385,8 +347,8 @@ class Perception:
     def _features(self, segs, tips) -> np.ndarray:
         F = []
         for role in ("object", "other"):
-            F += self._moments.get(role, [np.nan, np.nan, 0.0, np.nan, np.nan])
             F += list(self._positions.get(role, np.full(3, np.nan)))
+            F += self._moments.get(role, [np.nan, np.nan, 0.0, np.nan, np.nan])
         F.append(float(max((len(v) for v in segs.values()), default=0)))
         F += [tips[t] for t in TIPS]
         return np.array(F, float)

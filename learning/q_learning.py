@@ -39,6 +39,7 @@ class QLearner:
         gamma: float = 0.9,
         epsilon: float = 0.1,
         initial: float = 0.0,
+        known: dict[str, float] | None = None,
     ):
         if not actions or len(set(actions)) != len(actions):
             raise ControlBasisError(f"actions must be distinct and non-empty, got {list(actions)}")
@@ -46,6 +47,12 @@ class QLearner:
             raise ControlBasisError(f"alpha, gamma, epsilon must lie in [0, 1], got {alpha}, {gamma}, {epsilon}")
         self.actions = tuple(actions)
         self.alpha, self.gamma, self.epsilon, self.initial = alpha, gamma, epsilon, initial
+        # Actions whose value is known before trying them (STOP ends the episode with nothing: 0), so
+        # optimism about the untried ones is not optimism about stopping.
+        self.known = dict(known or {})
+        for a in self.known:
+            self._index(a)
+        self._initial = np.array([self.known.get(a, initial) for a in self.actions], float)
         self.q_: dict[State, np.ndarray] = {}
 
     def _index(self, action: str) -> int:
@@ -57,7 +64,7 @@ class QLearner:
     def values(self, state: Sequence[str]) -> np.ndarray:
         state = tuple(state)
         if state not in self.q_:
-            self.q_[state] = np.full(len(self.actions), float(self.initial))
+            self.q_[state] = self._initial.copy()
         return self.q_[state]
 
     def value_dict(self, state: Sequence[str]) -> dict[str, float]:
@@ -84,10 +91,18 @@ class QLearner:
         q[i] += self.alpha * delta
         return float(delta)
 
-    def add_predicate(self, values: Sequence[str] = ("-", "0", "1")) -> None:
+    def add_predicate(self, values: Sequence[str] = ("-", "0", "1"), floor: float | None = None) -> None:
         """Append a predicate to every state (a new monitor, Algorithm 1 step 4). Each refined state starts
-        from the values of the state it refines, so re-learning only corrects where the split matters."""
-        self.q_ = {(*s, v): q.copy() for s, q in self.q_.items() for v in values}
+        from the values of the state it refines, so re-learning only corrects where the split matters.
+        With `floor`, a value below it is raised to it (known values aside): an action the coarse state
+        learned to avoid (reaching, when the ball was beyond reach half the time) gets tried again in the
+        refined states, where it may pay."""
+        lift = np.array([a not in self.known for a in self.actions])
+        out = {}
+        for s, q in self.q_.items():
+            q = q.copy() if floor is None else np.where(lift, np.maximum(q, floor), q)
+            out.update({(*s, v): q.copy() for v in values})
+        self.q_ = out
 
     def state_dict(self) -> dict[str, Any]:
         return {
@@ -96,6 +111,7 @@ class QLearner:
             "gamma": self.gamma,
             "epsilon": self.epsilon,
             "initial": self.initial,
+            "known": dict(self.known),
             "q": [[list(s), [float(v) for v in q]] for s, q in self.q_.items()],
         }
 
@@ -103,5 +119,6 @@ class QLearner:
         if list(state["actions"]) != list(self.actions):
             raise ControlBasisError(f"saved actions {state['actions']} differ from {list(self.actions)}")
         self.alpha, self.gamma, self.epsilon = state["alpha"], state["gamma"], state["epsilon"]
-        self.initial = state["initial"]
+        self.initial, self.known = state["initial"], dict(state.get("known", {}))
+        self._initial = np.array([self.known.get(a, self.initial) for a in self.actions], float)
         self.q_ = {tuple(s): np.array(q, float) for s, q in state["q"]}

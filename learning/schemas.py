@@ -56,6 +56,7 @@ class Action(ABC):
 
     name: str
     effectors: tuple[str, ...] = ()
+    preempts: tuple[str, ...] = ()  # actions it stops when it starts, beyond those sharing an effector
 
     def __init__(self):
         self.predicate = P.NOT_RUNNING
@@ -99,7 +100,7 @@ class SearchTrack(Action):
         self.saccade = JointPositionController(
             "saccade", "head", self.grid[0], QuiescenceDetector(dt, 1e-5, 2e-3, 5, 10), gain=4.0
         )
-        self.track = ImageTrackController(QuiescenceDetector(dt, 4.5e-4, 1e-3, 10, 10))
+        self.track = ImageTrackController(QuiescenceDetector(dt, 4.5e-4, 1e-3, 10, 10, release=1e-2))
 
     def start(self, ctx, rng):
         self.rng, self.saccades, self._cell = rng, 0, None
@@ -234,13 +235,16 @@ class Reach(Action):
     approached along the line from the shoulder: first to `approach` [m] short of the ball, then to
     `final` [m] short of its centre (the palm just clear of it) more slowly, the hand turned so that the
     fingers close horizontally (control_basis_arm), the 7-DOF arm's remaining redundancy spent on a
-    forward-reaching posture. An arm far from that posture (more than `ready_distance` [rad] on a joint,
-    e.g. hanging straight at the zero pose, a singularity from which the Cartesian descent folds the
-    elbow backwards into its limits) first moves to it in joint space. The hand is preshaped open at the
-    start. Predicate: - without an object position, 0 while moving, 1 when converged at the ball or
-    stalled at full stretch short of it."""
+    forward-reaching posture. The hand opens to the preshape before the arm moves (closed fingers
+    would knock the ball, and their touch is not the grasp's). An arm far from that posture (more
+    than `ready_distance` [rad] on a joint, e.g. hanging straight at the zero pose, a singularity from
+    which the Cartesian descent folds the elbow backwards into its limits) first moves to it in joint
+    space; a hand already at the ball goes straight to the final stage (a second REACH does not pull
+    back and brush the ball). Predicate: - without an object position, 0 while moving, 1 when
+    converged at the ball or stalled at full stretch short of it."""
 
     name = "reach"
+    preempts = ("grasp",)  # it preshapes the hand: a grasp still holding it is over
 
     def __init__(
         self,
@@ -257,6 +261,7 @@ class Reach(Action):
         self.kinematics, self.offset, self.dt = kinematics, np.asarray(offset, float), dt
         self.posture, self.preshape = np.asarray(posture, float), np.asarray(preshape, float)
         self.ready_distance, self.approach, self.final = ready_distance, approach, final
+        self.open_tolerance = 0.15  # [rad] on each finger: the preshape is reached
 
     def _ball(self, ctx):
         pos = None if ctx.percept is None else ctx.percept.object_position
@@ -287,7 +292,11 @@ class Reach(Action):
             max_speed=max_speed,
         )
         posture = JointPositionController("posture", self.arm, self.posture, QuiescenceDetector(self.dt), gain=0.5)
-        return Composite(Composite(reach, self.orient, task_priority=True), posture, projector_damping=0.02)
+        # The hand's orientation above the reach: at full stretch short of a ball beyond reach the arm gives
+        # up position, not the fingers' horizontal plane (they would strike the table). Where the ball is
+        # within reach both are met, and the predicate is the reach's.
+        arm = Composite(self.orient, reach, task_priority=True, detector=reach.detector)
+        return Composite(arm, posture, projector_damping=0.02)
 
     def start(self, ctx, rng):
         self.side = object_side(ctx)
@@ -300,11 +309,26 @@ class Reach(Action):
         self.stages = [self._stage(self.approach, 0.03, 1.0, 5e-4, 20), self._stage(self.final, 0.008, 0.4, 1e-4, 30)]
         self.controller = self.stages[0]
         self.ready = JointPositionController("ready", arm, self.posture, QuiescenceDetector(self.dt, 0.5 * 0.15**2))
-        far = np.abs(np.asarray(ctx.frame.joint_pos[arm], float) - self.posture).max() > self.ready_distance
-        (self.ready if far else self.controller).start()
+        self._far = np.abs(np.asarray(ctx.frame.joint_pos[arm], float) - self.posture).max() > self.ready_distance
+        ball = self._ball(ctx)
+        if ball is not None and self.kinematics is not None:
+            hand = self.stages[1].superior.subordinate.grasp_point(ctx)
+            if np.linalg.norm(hand - ball) < self.approach + 0.03:  # already at the ball: no swing back
+                self._far, self.controller = False, self.stages[1]
+        self._opening = True
         return {f"{self.side}_hand": self.preshape.copy()}
 
     def step(self, ctx):
+        if self._opening:  # the hand opens before the arm moves: closed fingers would knock the ball
+            hand = np.asarray(ctx.frame.joint_pos[f"{self.side}_hand"], float)
+            if self._ball(ctx) is None:
+                self.predicate = P.NO_STIMULUS
+                return {}
+            self.predicate = P.DESCENDING
+            if np.abs(hand - self.preshape)[1:].max() > self.open_tolerance:
+                return {}
+            self._opening = False
+            (self.ready if self._far else self.controller).start()
         if self.ready.running:
             if self._ball(ctx) is None:
                 self.ready.stop()
@@ -334,5 +358,5 @@ class Reach(Action):
     def controller_predicates(self):
         if not hasattr(self, "controller"):
             return {}
-        stage = "approach" if self.controller is self.stages[0] else "final"
+        stage = "open" if self._opening else "approach" if self.controller is self.stages[0] else "final"
         return {"ready": str(self.ready.predicate), "phi4": str(self.controller.predicate), "stage": stage}

@@ -26,9 +26,27 @@ def _cognitive_map(protocol: Protocol, rng: np.random.Generator) -> Learner:
     return CognitiveMapLearner(**dict(protocol.learner.config), rng=rng)
 
 
+def _control_basis(protocol: Protocol, rng: np.random.Generator) -> Learner:
+    """Seed 001's learner on the robot's kinematics (pinocchio reads the robot's own MJCF from a file)."""
+    import tempfile
+    from pathlib import Path
+
+    from learning.control_basis_config import config_from_mapping
+    from learning.control_basis_learner import ControlBasisLearner
+    from learning.kinematics import RobotKinematics
+    from sim.robots import robot_mjcf
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"{protocol.robot}.xml"
+        path.write_text(robot_mjcf(protocol.robot))
+        kinematics = RobotKinematics(str(path))
+    return ControlBasisLearner(kinematics, rng, config_from_mapping(protocol.learner.config))
+
+
 LEARNERS: dict[str, Callable[[Protocol, np.random.Generator], Learner]] = {
     "scripted": _scripted,
     "cognitive_map": _cognitive_map,
+    "control_basis": _control_basis,
 }
 
 

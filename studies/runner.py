@@ -89,7 +89,7 @@ def run_protocol(
         study = db.create_study(
             f"{protocol.name}-seed{seed}-run{run_index}", protocol.name, protocol.hash, protocol.version
         )
-        world = World(world_config or WorldConfig())
+        world = World(world_config or _world_config(protocol))
         model_hash = None
         results: dict[str, list[EpisodeResult]] = {}
         run: dict[str, Any] = {"world": world, "learners": {}, "participants": {}, "out": out}
@@ -158,6 +158,16 @@ def run_protocol(
         return summary
     finally:
         db.close()
+
+
+def _world_config(protocol: Protocol) -> WorldConfig:
+    """The cameras' image size from the learner's config (`camera = {width, height}`), else the defaults."""
+    camera = dict(protocol.learner.config).get("camera", {})
+    default = WorldConfig()
+    return WorldConfig(
+        image_width=int(camera.get("width", default.image_width)),
+        image_height=int(camera.get("height", default.image_height)),
+    )
 
 
 def _progress(total: int, enabled: bool, name: str):

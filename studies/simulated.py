@@ -75,7 +75,17 @@ def _kinesthetic_teacher(code: str, rng: np.random.Generator, dt: float = 0.01):
     return KinestheticTeacher(code, rng, dt)
 
 
-PROFILES: dict[str, Callable[..., object]] = {"naive": Helper, "kinesthetic_teacher": _kinesthetic_teacher}
+def _dexter_teacher(code: str, rng: np.random.Generator, dt: float = 0.01):
+    from studies.dexter_teacher import DexterTeacher  # it builds on this module's carry path
+
+    return DexterTeacher(code, rng, dt)
+
+
+PROFILES: dict[str, Callable[..., object]] = {
+    "naive": Helper,
+    "kinesthetic_teacher": _kinesthetic_teacher,
+    "dexter_teacher": _dexter_teacher,
+}
 
 
 def make_participant(profile: str, code: str, rng: np.random.Generator, dt: float = 0.01):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from learning.control_basis import (
+    DEXTER_GROUPS,
     Composite,
     ControlBasisError,
     ForceController,
@@ -25,8 +26,9 @@ from learning.control_basis import (
     nullspace_projector,
     subject_to,
 )
+from learning.control_basis_arm import HandOrientationController, approach_frame, orientation_error
 from learning.kinematics import RobotKinematics
-from learning.schemas import Grasp, eq2
+from learning.schemas import Grasp, Reach, eq2
 from sim.robots import robot_mjcf
 
 P = Predicate
@@ -90,9 +92,12 @@ def test_without_a_stimulus_the_predicate_is_no_stimulus():
     frame = Frame({"left_hand": np.zeros(4)}, fingertip_force={f"left_hand_f{i}": np.zeros(6) for i in (1, 2, 3)})
     force.step(StepContext(frame))
     assert force.predicate is P.NO_STIMULUS
-    frame.fingertip_force["left_hand_f3"] = np.array([0.0, 0.6, 0.0, 0, 0, 0])
+    frame.fingertip_force["left_hand_f3"] = np.array([0.0, 0.6, 0.0, 0, 0, 0])  # a finger's own inertia
+    force.step(StepContext(frame))
+    assert force.predicate is P.NO_STIMULUS
+    frame.fingertip_force["left_hand_f3"] = np.array([0.0, 1.0, 0.0, 0, 0, 0])  # a contact, at the reference
     dq, _ = force.step(StepContext(frame))
-    assert force.predicate is P.DESCENDING and dq[0] == 0 and (dq[1:] > 0).all()  # close on the other tips
+    assert force.predicate is P.DESCENDING and dq[0] == 0 and (dq[1:3] > 0).all() and dq[3] == 0  # close the others
     for i in (1, 2, 3):
         frame.fingertip_force[f"left_hand_f{i}"] = np.array([1.0, 0, 0, 0, 0, 0])
     force.step(StepContext(frame))
@@ -198,3 +203,59 @@ def test_learning_modules_load_no_simulator_viewer_or_web_framework():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     loaded = {m.split(".")[0] for m in out.stdout.split()}
     assert not {"mujoco", "viser", "fastapi", "sim", "studies", "server"} & loaded
+
+
+def test_a_converged_tracker_with_hysteresis_stays_converged_until_it_drifts_past_release():
+    det = QuiescenceDetector(0.01, tolerance=1e-3, release=1e-2)
+    det.start()
+    assert det.observe(5e-4) is P.CONVERGED
+    assert det.observe(5e-3) is P.CONVERGED  # within the release band: still 1
+    assert det.observe(2e-2) is P.DESCENDING and det.observe(5e-3) is P.DESCENDING  # lost, then not yet back
+
+
+def test_the_approach_frame_points_the_palm_from_the_shoulder_with_the_fingers_closing_level():
+    shoulder, ball = np.array([0.1, 0.33, 1.1]), np.array([1.0, 0.1, 0.8635])
+    R = approach_frame(shoulder, ball)
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    np.testing.assert_allclose(R[:, 2], (ball - shoulder) / np.linalg.norm(ball - shoulder), atol=1e-12)
+    assert abs(R[:, 1] @ (0, 0, 1)) < 1e-12  # hand y (the fingers' closing direction) horizontal
+    assert approach_frame(shoulder, ball, current_x=-R[:, 0])[:, 0] @ R[:, 0] == pytest.approx(-1.0)
+    assert np.linalg.norm(orientation_error(R, R)) < 1e-12
+
+
+def test_the_palm_jacobian_by_differences_matches_the_rotations(kin):
+    o = HandOrientationController(kin, "left", lambda ctx: None, QuiescenceDetector())
+    q = np.array([0.1, 1.0, -0.2, 1.5, 0.3, -0.6, 0.2])
+    J = o.jacobian(StepContext(Frame({"left_arm": q})))
+    dq = np.array([0.3, -0.2, 0.1, 0.2, -0.4, 0.1, 0.5]) * 1e-4
+    joints = dict(zip(DEXTER_GROUPS["left_arm"], q, strict=True))
+    moved = dict(zip(DEXTER_GROUPS["left_arm"], q + dq, strict=True))
+    R0, R1 = kin.rotation("left_hand_palm", joints), kin.rotation("left_hand_palm", moved)
+    W = (R1 - R0) @ R0.T
+    np.testing.assert_allclose(J @ dq, (W[2, 1], W[0, 2], W[1, 0]), atol=1e-8)
+
+
+def test_the_hand_orientation_above_the_reach_meets_both_and_reports_the_reach(kin):
+    """Task-priority composition: the orientation (superior) and the grasp point (subordinate) both reach
+    their references where the ball is within reach; the composite's predicate is the reach's."""
+    shoulder = kin.position("left_wam_link1", {})
+    ball = np.array([0.85, 0.3, 0.8635])
+    reach = ReachController(kin, "left", lambda ctx: ball, QuiescenceDetector(0.01, 5e-5, 1e-5, 20, 30))
+    orient = HandOrientationController(
+        kin, "left", lambda ctx: approach_frame(shoulder, ball, orient.rotation(ctx)[:, 0]), QuiescenceDetector()
+    )
+    arm = Composite(orient, reach, task_priority=True, detector=reach.detector)
+    posture = JointPositionController("posture", "left_arm", Reach(kin).posture, QuiescenceDetector(), gain=0.5)
+    c = Composite(arm, posture, projector_damping=0.02)
+    c.start()
+    lo, hi = joint_limits(kin, ARM)
+    frame = Frame({"left_arm": Reach(kin).posture.copy()})
+    for _ in range(800):
+        out = c.step(StepContext(frame))
+        frame.joint_pos["left_arm"] = np.clip(frame.joint_pos["left_arm"] + 0.01 * out[0], lo, hi)
+        if c.predicate is P.CONVERGED:
+            break
+    ctx = StepContext(frame)
+    assert c.predicate is P.CONVERGED and np.linalg.norm(reach.error(ctx)) < 0.011
+    assert np.linalg.norm(orient.error(ctx)) < 0.05

@@ -35,7 +35,7 @@ class Frame:
 
 class ToyDexter:
     """Servos reach their targets at `speed` [rad/s]; images at 10 Hz; a hand whose grasp point is within
-    5 cm of the ball stops closing at 1 rad and presses with 5 N/rad beyond it."""
+    5 cm of the ball stops closing at 1 rad and presses with 20 N/rad beyond it."""
 
     def __init__(self, kin, cameras, dt=0.01, speed=2.0, size=(160, 120)):
         self.kin, self.cameras, self.dt, self.speed, self.size = kin, cameras, dt, speed, size
@@ -80,7 +80,7 @@ class ToyDexter:
             if self._near(side):
                 self.q[hand][1:] = np.minimum(self.q[hand][1:], 1.0)
             for i in (1, 2, 3):
-                press = 5.0 * max(0.0, self.target[hand][i] - 1.0) if self._near(side) else 0.0
+                press = 20.0 * max(0.0, self.target[hand][i] - 1.0) if self._near(side) else 0.0
                 forces[f"{hand}_f{i}"] = np.array([press, 0, 0, 0, 0, 0])
         self.t += self.dt
         if round(self.t / self.dt) % 10 == 0:
@@ -167,7 +167,7 @@ def test_exploring_episodes_learn_and_the_state_round_trips_through_json(kin):
 def test_an_adopted_boundary_adds_its_monitor_to_the_state(kin):
     learner, world = make(kin)
     learner.q.values(("1", "X", "X"))[ACTIONS.index("reach")] = 2.0
-    learner.add_monitor(DecisionBoundary("obj_x", 5, 1.1, True, 1.0, 10))
+    learner.add_monitor(DecisionBoundary("obj_x", 0, 1.1, True, 1.0, 10))
     assert learner.predicate_names[-1].startswith("g:obj_x<1.1") and len(learner.state()) == 4
     assert learner.q.values(("1", "X", "X", "0"))[ACTIONS.index("reach")] == 2.0
     learner.q.values(("X", "X", "X", "-"))[ACTIONS.index("search_track")] = 3.0
@@ -178,9 +178,47 @@ def test_an_adopted_boundary_adds_its_monitor_to_the_state(kin):
         (["1", "X", "X", "0"], "stop"),
     ]
     assert done.outcome == "stopped" and not done.success and done.reward == pytest.approx(0.8)
-    learner.discovery.boundaries[0] = DecisionBoundary("obj_x", 5, 1.09, True, 1.0, 20)  # a refinement
+    learner.discovery.boundaries[0] = DecisionBoundary("obj_x", 0, 1.09, True, 1.0, 20)  # a refinement
     learner._sync_monitors()
     assert learner.predicate_names[-1] == "g:obj_x<1.090" and len(next(iter(learner.q.q_))) == 4
     restored, _ = make(kin, seed=3)
     restored.load_state_dict(json.loads(json.dumps(learner.state_dict(), allow_nan=False)))
     assert restored.predicate_names == learner.predicate_names and restored.q.q_.keys() == learner.q.q_.keys()
+
+
+def test_a_background_episode_looks_around_the_empty_table_and_keeps_its_views_as_trusted(kin):
+    learner = ControlBasisLearner(kin, np.random.default_rng(0), ControlBasisConfig())
+    world = ToyDexter(kin, PerceptionConfig().cameras)
+    frame = world.reset(None)
+    learner.begin_episode(EpisodeInfo("background", 0, False, {"background": True}), frame)
+    for _ in range(10000):
+        step = learner.act(frame)
+        if step.done is not None:
+            break
+        frame = world.step(step.command)
+    assert step.done.outcome == "background_learned" and step.done.data["views"] == len(learner.look_around.grid)
+    assert len(learner.perception.background.trusted) == 2 * len(learner.look_around.grid)  # both cameras
+    learner.end_episode(step.done)
+    assert learner.q.q_ == {} and learner.discovery.history == {}  # no trial: nothing learned
+
+
+def test_the_greedy_policy_reads_as_the_action_sequence_and_a_touch_rewards_once(kin):
+    learner, world = make(kin)
+    prefer = {("X", "X", "X"): "search_track", ("1", "X", "X"): "reach", ("1", "X", "1"): "grasp"}
+    for s, a in prefer.items():
+        learner.q.values(s)[ACTIONS.index(a)] = 1.0
+    assert learner.greedy_policy() == ["search_track"]  # nothing known yet of what follows
+    _, done = run_episode(learner, world, (0.8, -0.2, 0.8635), exploration=False)
+    assert learner.greedy_policy() == ["search_track", "reach", "grasp"] == done.data["greedy_policy"]
+    assert done.data["task_reward"] == pytest.approx(1.0 - 0.6) and done.reward == pytest.approx(1.4)
+
+
+def test_the_protocol_config_is_read_strictly():
+    from learning.control_basis_config import config_from_mapping
+
+    c = config_from_mapping({"alpha": 0.2, "camera": {"width": 320}, "perception": {"learn_background": False}})
+    assert c.alpha == 0.2 and not c.perception.learn_background
+    with pytest.raises(ControlBasisError, match="unknown key 'alhpa'"):
+        config_from_mapping({"alhpa": 0.2})
+    with pytest.raises(ControlBasisError, match="perception: unknown key"):
+        config_from_mapping({"perception": {"treshold": 3}})

@@ -137,3 +137,52 @@ def test_algorithm_1_finds_the_reach_limit_and_the_new_state_stops_failed_reache
     restored = HiddenStateDiscovery(NAMES)
     restored.load_state_dict(json.loads(json.dumps(d.state_dict(), allow_nan=False)))
     assert restored.state_dict() == d.state_dict()
+
+
+def test_a_monitor_that_only_becomes_defined_is_no_outcome_but_one_that_changes_is():
+    d = HiddenStateDiscovery(NAMES)
+    d.boundaries.append(fit_boundary(*_separable(), NAMES))
+    assert d.outcome(("X", "X", "X", "-"), ("1", "X", "X", "0")) == ("1", "X", "X", "?")  # search revealed it
+    assert d.outcome(("1", "X", "X", "0"), ("1", "X", "1", "1")) == ("1", "X", "1", "1")  # the world changed
+
+
+def _separable(n=20, seed=0):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0.6, 1.6, n)
+    return np.array([features(v, rng) for v in x]), x < REACH_LIMIT
+
+
+def test_the_data_set_of_a_triggered_pair_starts_with_the_trials_that_made_it_uncertain():
+    """001 used episodes 35-45 both to see the grasp's outcome become uncertain and to fit the boundary:
+    every pair keeps its recent samples, so a boundary can follow right after the trigger."""
+    rng = np.random.default_rng(5)
+    d = HiddenStateDiscovery(NAMES, threshold=0.75, min_visits=6, samples_needed=10, window=12)
+    s, a = ("1", "X", "1"), "grasp"
+    adopted = None
+    for i in range(30):
+        x = 0.8 if i < 12 else rng.choice([0.9, 1.3])  # always reachable, then half the time not
+        d.decision(s, a, features(x, rng))
+        d.observe(s, a, ("1", "1" if x < REACH_LIMIT else "-", "1"))
+        adopted = d.end_episode(goal=x < REACH_LIMIT) or adopted
+        if adopted:
+            break
+    assert adopted is not None and adopted.feature == "obj_x" and 0.9 < adopted.threshold < 1.3
+    assert i < 12 + 10  # within ten trials of the change
+    assert d.phase == "watching" and len(d.adopted) == 1 and d.adopted[0]["trigger"] == [list(s), a]
+
+
+def test_two_uncertain_pairs_collect_at_once_and_one_without_an_explanation_is_set_aside():
+    rng = np.random.default_rng(6)
+    d = HiddenStateDiscovery(NAMES, threshold=0.75, min_visits=4, samples_needed=6, max_samples=8, window=8)
+    noise, signal = (("1", "X", "X"), "search_track"), (("1", "X", "1"), "grasp")
+    for i in range(40):
+        x = rng.uniform(0.6, 1.6)
+        d.decision(*noise, features(x, rng))
+        d.observe(*noise, ("1", "X", "X") if rng.random() < 0.5 else ("0", "X", "X"))  # coin flips
+        if i >= 10:
+            d.decision(*signal, features(x, rng))
+            d.observe(*signal, ("1", "1" if x < REACH_LIMIT else "-", "1"))
+        if d.end_episode(goal=i >= 10 and x < REACH_LIMIT) is not None:
+            break
+    assert d.boundaries and d.boundaries[0].feature == "obj_x"
+    assert noise in d.given_up or noise not in d.triggered

@@ -162,6 +162,7 @@ def test_perception_triangulates_the_ball_in_dexters_rendered_images(kin):
 
 
 def test_tactile_events_have_hysteresis_and_new_regions_count_once():
+    """A touch: two fingertips over 1.5 N (one brushing is none); another only once no two press over 0.5 N."""
     rng = np.random.default_rng(2)
     bg = textured_background(rng, 60, 80)
     perception = Perception(None, PerceptionConfig(learn_background=False))
@@ -170,16 +171,96 @@ def test_tactile_events_have_hysteresis_and_new_regions_count_once():
 
     def frame(t, force, disc=True):
         img = with_disc(bg, (30, 20), 5) if disc else bg
-        tips = {"left_hand_f1": np.array([force, 0, 0, 0, 0, 0])}
+        tips = {f"left_hand_f{i}": np.array([force, 0, 0, 0, 0, 0]) for i in (1, 2)}  # two tips: a touch
         return Frame({"head": np.zeros(2)}, still, {"head_left": img}, t, t, tips)
 
     events = [
         (p.new_regions, p.tactile_events)
         for p in map(
             perception.perceive,
-            (frame(0.0, 0.0), frame(0.1, 0.8), frame(0.2, 0.3), frame(0.3, 0.8), frame(0.4, 0.1), frame(0.5, 0.9)),
+            (frame(0.0, 0.0), frame(0.1, 2.0), frame(0.2, 0.8), frame(0.3, 2.0), frame(0.4, 0.1), frame(0.5, 2.2)),
         )
     ]
     assert events == [(1, 0), (0, 1), (0, 0), (0, 0), (0, 0), (0, 1)]
     F = dict(zip(FEATURE_NAMES, perception.perceive(frame(0.6, 0.9)).features, strict=True))
     assert F["tip_left_hand_f1"] == pytest.approx(0.9) and F["n_segments"] == 1 and np.isnan(F["obj_x"])
+    assert F["obj_area"] > 0 and F["other_area"] == 0.0  # a region never seen has no pixels, not no area
+
+
+def test_downsampling_averages_blocks_and_keeps_a_small_image():
+    from learning.perception import downsample
+
+    img = np.arange(4 * 6 * 3, dtype=np.uint8).reshape(4, 6, 3)
+    small, k = downsample(img, 3)
+    assert k == 2 and small.shape == (2, 3, 3)
+    assert abs(int(small[0, 0, 0]) - img[:2, :2, 0].mean()) <= 0.5
+    assert downsample(img, 6)[1] == 1
+
+
+def test_rays_that_miss_each_other_are_no_triangulation(kin):
+    from learning.perception import Segment
+
+    perception = Perception(kin)
+    cam = PinholeCamera(160, 120)
+    perception._cams = {("object", c): cam for c in perception.config.cameras}
+    head, ball = np.array([0.2, 0.7]), np.array([0.9, 0.2, 0.8635])
+    found = {}
+    for c, offset in perception.config.cameras.items():
+        R, p = camera_pose(kin, head, offset)
+        uv = cam.project(R.T @ (ball - p))
+        found[c] = Segment(50, uv, np.eye(2), np.zeros(3))
+    assert np.linalg.norm(perception._triangulate("object", head, found) - ball) < 1e-6
+    found["head_right"] = Segment(50, found["head_right"].centroid + (0.0, 6.0), np.eye(2), np.zeros(3))
+    assert perception._triangulate("object", head, found) is None  # 6 px apart vertically: two things
+
+
+@pytest.fixture(scope="module")
+def dexter_views(kin):
+    """Dexter's 320 x 240 cameras with a background of the empty table at four head configurations."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import mujoco
+
+    from sim.world import World, WorldConfig
+
+    world = World(WorldConfig(image_width=320, image_height=240))
+    perception = Perception(kin, PerceptionConfig(learn_background=False))
+    world.reset("dexter_table", 0, placement={"ball": (0.9, 0.3)})
+    adr = world.index.free_qpos["ball"]
+    world.data.qpos[adr : adr + 3] = (-0.5, 1.2, 0.2)  # test set-up only: the ball out of every view
+    mujoco.mj_forward(world.model, world.data)
+    for head in ((0.1, 0.6), (0.3, 0.6), (0.1, 0.8), (0.3, 0.8)):
+        for _ in range(40):
+            obs = world.step({"head": np.array(head)})
+        perception.learn_background(obs)
+    yield world, perception
+    world.close()
+
+
+def _look(world, perception, head, ball=(0.9, 0.3), person=False, arm=None, steps=150):
+    obs = world.reset("dexter_table", 0, placement={"ball": ball}, person_present=person)
+    perception.begin_episode()
+    command = {"head": np.array(head)}
+    if arm is not None:
+        command["left_arm"] = np.array(arm)
+    for _ in range(steps):
+        obs = world.step(command)
+    return perception.perceive(obs), world.ground_truth().object_pos["ball"]
+
+
+def test_a_view_between_stored_head_configurations_is_warped_without_spurious_regions(dexter_views):
+    world, perception = dexter_views
+    percept, truth = _look(world, perception, (0.2, 0.7))  # 0.1 rad from every stored view
+    assert set(percept.object) == {"head_left", "head_right"} and not percept.other
+    print({c: [seg.area for seg in v] for c, v in percept.segments.items()})
+    assert all(sum(seg.area for seg in v[1:]) < 10 for v in percept.segments.values())  # a few edge pixels at most
+    assert np.linalg.norm(percept.object_position - truth) < 0.01  # refined at 320 x 240: millimetres
+
+
+def test_the_robots_own_arm_is_no_other_region_and_a_person_is(dexter_views):
+    world, perception = dexter_views
+    percept, _ = _look(world, perception, (0.2, 0.7), ball=(1.3, 0.3), arm=(0.0, 0.5, 0.0, 2.2, 0.0, -0.5, 0.0))
+    assert not percept.other and percept.new_regions == 1  # the arm moved into view: not a new region
+    percept, _ = _look(world, perception, (0.2, 0.7), ball=(1.3, 0.3), person=True)
+    assert set(percept.other) == {"head_left", "head_right"} and percept.new_regions == 2
+    F = dict(zip(FEATURE_NAMES, percept.features, strict=True))
+    assert F["other_area"] > 0.01 and F["other_x"] > 1.6  # the person, across the table

@@ -127,3 +127,20 @@ def test_bad_hyperparameters_and_actions_are_refused():
         QLearner(("a", "a"))
     with pytest.raises(ControlBasisError, match="actions"):
         QLearner(ACTIONS).update(START, "wave", 0.0)
+
+
+def test_a_known_action_value_is_not_optimistic():
+    q = QLearner(ACTIONS, initial=0.5, known={"stop": 0.0})
+    assert q.value_dict(START) == {"search_track": 0.5, "reach": 0.5, "grasp": 0.5, "stop": 0.0}
+    restored = QLearner(ACTIONS)
+    restored.load_state_dict(json.loads(json.dumps(q.state_dict())))
+    assert restored.values(("1", "X", "X"))[ACTIONS.index("stop")] == 0.0
+    with pytest.raises(ControlBasisError, match="unknown action"):
+        QLearner(ACTIONS, known={"jump": 0.0})
+
+
+def test_a_floor_on_refinement_gives_avoided_actions_another_try_and_keeps_known_values():
+    q = QLearner(ACTIONS, initial=0.2, known={"stop": 0.0})
+    q.values(START)[:] = [1.0, -0.5, 0.1, 0.0]
+    q.add_predicate(floor=0.2)
+    np.testing.assert_allclose(q.values((*START, "1")), [1.0, 0.2, 0.2, 0.0])
