@@ -8,6 +8,8 @@ just ended is its intrinsic events plus the action cost, Q is backed up, and the
 head keeps tracking while the arm reaches), and their predicates stay live. The episode ends when GRASP
 reaches its goal, on STOP, or after `max_actions`. STOP (end the episode, cost 0) is our addition: 001
 leaves the end of an episode implicit, and "not reaching" when the ball is out of reach needs it.
+A touch (two fingertips pressing) rewards once per episode, like a region seen for the first time; the
+goal is GRASP's absorbing 1 (an enveloping grasp), which also labels the episode + for Algorithm 1.
 
 Episodes whose params say `background = true` are no trials: the head looks around the empty table for
 the background model (control_basis_background) and the episode ends.
@@ -42,6 +44,7 @@ class ControlBasisConfig:
     gamma: float = 0.9
     epsilon: float = 0.1  # 001; a phase's `epsilon` param overrides it for its episodes
     q_initial: float = 0.2  # untried actions look a little better than stopping (0): systematic exploration
+    split_floor: float | None = 0.0  # a refined state's copied values below this are raised to it (STOP's 0)
     reward: IntrinsicReward = field(default_factory=IntrinsicReward)
     dt: float = 0.01  # control step [s]
     max_actions: int = 8
@@ -119,7 +122,7 @@ class ControlBasisLearner:
         added = len(self.discovery.boundaries) - len(self.monitors)
         self.monitors = [b.monitor() for b in self.discovery.boundaries]
         for _ in range(added):
-            self.q.add_predicate(floor=self.config.q_initial)
+            self.q.add_predicate(floor=self.config.split_floor)
         if added:
             self.successors = {}  # the states it knew are refined: what follows what is learned anew
 

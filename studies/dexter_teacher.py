@@ -11,12 +11,14 @@ robot's hands are. Modes, by the phase's `teacher` param:
   (`teacher_reach_x` [m], default: the reach measured from the model, as a person learns it by
   watching), wait until a hand has moved `reach_cue` [m] (the robot starting to reach out), then
   carry the ball to `bring_to_x`, keeping its side of the table, and let go.
-Presence: the phase's `presence` param is the chance that the person is there in an episode of a phase
-with `person_present`; the teacher draws it from its own stream and leaves (Presence(False)) otherwise.
+Presence: the phase's `presence` param is the share of a `person_present` phase's episodes the person is
+at the table for, spread evenly over them (0.5: every other one); otherwise the teacher leaves at once
+(Presence(False)).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from functools import lru_cache
 
@@ -30,6 +32,12 @@ HANDS = ("left_hand_palm", "right_hand_palm")
 AWAY = np.array([-0.45, 1.05, 0.35])  # behind the robot's left shoulder, low: out of every head view [m]
 VIA = np.array([0.35, 0.95, 1.05])  # round the table's corner and the left arm on the way there [m]
 HELP_SPEED = 1.0  # [m/s] of the hand carrying the ball closer
+
+
+def present_in(index: int, share: float) -> bool:
+    """Whether the person is at the table in trial `index` of a phase: `share` of the trials, spread
+    evenly (0.5: every other trial, the first one included), so a short test phase gets its share too."""
+    return math.ceil((index + 1) * share - 1e-9) > math.ceil(index * share - 1e-9)
 
 
 @lru_cache(maxsize=1)
@@ -50,7 +58,7 @@ class DexterTeacher:
     def begin_episode(self, episode: ScheduledEpisode, view: PersonView) -> None:
         params = dict(episode.params)
         mode = params.get("teacher", "watch")
-        present = episode.person_present and bool(self.rng.random() < float(params.get("presence", 1.0)))
+        present = episode.person_present and present_in(episode.index, float(params.get("presence", 1.0)))
         record = {"phase": episode.phase, "index": episode.index, "present": present, "helped": False}
         record["ball"] = [round(float(v), 4) for v in view.object_position("ball")[:2]]
         self.log.append(record)

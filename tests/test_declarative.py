@@ -72,11 +72,11 @@ def teacher_world():
     world.close()
 
 
-def _episode(world, teacher, mode, ball, present, params=None, steps=600, arm=None):
+def _episode(world, teacher, mode, ball, present, params=None, steps=600, arm=None, index=0):
     from studies.participant import PersonView
 
     params = {"teacher": mode, **(params or {})}
-    ep = ScheduledEpisode("stage3", 0, True, present, 40.0, (ObjectPlacement("ball", *ball, 0.0),), params)
+    ep = ScheduledEpisode("stage3", index, True, present, 40.0, (ObjectPlacement("ball", *ball, 0.0),), params)
     world.reset("dexter_table", 0, {"ball": ball}, person_present=present)
     view = PersonView(world)
     teacher.begin_episode(ep, view)
@@ -103,13 +103,14 @@ def test_the_teacher_clears_the_table_and_brings_an_unreachable_ball_when_the_ro
 
 
 def test_the_teacher_is_away_in_the_share_of_episodes_the_phase_says(teacher_world):
-    from studies.dexter_teacher import DexterTeacher
+    from studies.dexter_teacher import DexterTeacher, present_in
 
     teacher = DexterTeacher("P01", np.random.default_rng(1))
-    for _ in range(12):
-        _episode(teacher_world, teacher, "help", (1.35, 0.3), True, {"presence": 0.5}, steps=3)
+    for i in range(6):
+        _episode(teacher_world, teacher, "help", (1.35, 0.3), True, {"presence": 0.5}, steps=3, index=i)
         assert teacher_world.person.present == teacher.log[-1]["present"]
-    assert 2 <= sum(rec["present"] for rec in teacher.log) <= 10
+    assert [rec["present"] for rec in teacher.log] == [True, False] * 3
+    assert sum(present_in(i, 0.3) for i in range(10)) == 3 and all(present_in(i, 1.0) for i in range(5))
 
 
 def _short_protocol(tmp_path: Path) -> Path:
