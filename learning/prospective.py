@@ -182,7 +182,8 @@ class SubMDP:
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.q.load_state_dict(state["q"])
         self.successors = {
-            (tuple(s), a): Counter({(n if n == "goal" else tuple(n)): k for n, k in c}) for s, a, c in state["successors"]
+            (tuple(s), a): Counter({(n if n == "goal" else tuple(n)): k for n, k in c})
+            for s, a, c in state["successors"]
         }
 
 

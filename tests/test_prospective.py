@@ -65,7 +65,10 @@ REACHGRAB = Program(
 def test_backtracking_goes_to_the_earliest_state_where_the_position_is_seen():
     trace = REACHGRAB.trace()
     assert trace == [START, FOUND, REACHED, FAILED]
-    seen = lambda s: s[0] == "1"  # noqa: E731: the object's position is known once SEARCH-TRACK found it
+
+    def seen(s):  # the object's position is known once SEARCH-TRACK found it
+        return s[0] == "1"
+
     assert backtrack(trace, seen) == 1
     # a break in observability: back-tracking stops after it
     assert backtrack([START, FOUND, ("-", "1", "X"), FAILED], seen) == 3

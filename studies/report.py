@@ -1,0 +1,71 @@
+"""`build_report(source, out)`: a study's figures, tables and report.html, read back from its files.
+
+    source/   a `dyad run --out` folder or a `dyad serve --data` folder (its dyad.db and recordings)
+    out/      report.html, episodes.csv (one row per episode), sessions.csv, figures/*.png|svg
+
+Which figures a study gets follows from its data: reward per episode always; success against chance
+where episodes are judged; a comparison where there are several groups, profiles or roles; the
+cognitive map's potentials and recruited states where the recordings hold them; the decision boundary
+where the episodes hold the ball's position (docs/report.md).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from studies.report_data import ReportError, StudyData, load_study
+from studies.report_figures import FORMATS, group_comparison, reward_per_episode, success_vs_baseline
+from studies.report_html import render
+from studies.report_learner_figures import decision_boundary, map_potentials, recruited_states
+from studies.report_tables import EPISODE_COLUMNS, SESSION_COLUMNS, episode_rows, session_rows, write_csv
+
+__all__ = ["ReportError", "build_report", "draw_figures"]
+
+CAPTIONS = {
+    "reward_per_episode": "Accumulated reward per episode in study order (cf. 001 Figs. 3, 4, 6).",
+    "success_vs_baseline": "Success rate per phase with 95 % Wilson intervals against chance 0.25 (cf. 000 Fig. 7).",
+    "group_comparison": "Groups, profiles or roles compared: success and reward (cf. 000 Figs. 8, 10).",
+    "map_potentials": "Cognitive map: transition potentials across rewards and the reversal (cf. 002 Fig. 5).",
+    "recruited_states": "Recruited states in the workspace and the map's growth (cf. 002 Figs. 6, 7).",
+    "decision_boundary": "Ball positions, grasped or not, and the learned boundary on x (cf. 001 Fig. 5).",
+}
+
+
+def draw_figures(study: StudyData, rows: list[dict], figures: Path, fmt: str) -> list[tuple[Path, str]]:
+    """Every figure the data allow, as (path, caption)."""
+    drawn = [
+        reward_per_episode(rows, figures, fmt),
+        success_vs_baseline(rows, figures, fmt),
+        group_comparison(rows, figures, fmt),
+        map_potentials(study, figures, fmt),
+        recruited_states(study, figures, fmt),
+        decision_boundary(study, rows, figures, fmt),
+    ]
+    return [(p, CAPTIONS[p.stem]) for p in drawn if p is not None]
+
+
+def build_report(source: Path, out: Path, *, study: str | int | None = None, fmt: str = "png") -> Path:
+    """Build the report of one study of `source` into `out`; returns the path of report.html.
+
+    `study` is a study id or name (default: the folder's latest study); `fmt` is "png" or "svg".
+    Raises ReportError for a folder without a database, an unknown study or one with no episode.
+    """
+    if fmt not in FORMATS:
+        raise ReportError(f"unknown figure format {fmt!r}; formats: {', '.join(FORMATS)}")
+    data = load_study(Path(source), study)
+    rows = episode_rows(data)
+    if not rows:
+        raise ReportError(f"{source}: study {data.study.id} ({data.study.name}) has no finished episode yet")
+    out = Path(out)
+    figures_dir = out / "figures"
+    figures_dir.mkdir(parents=True, exist_ok=True)
+    for old in figures_dir.iterdir():  # a rebuilt report shows only what its data draw now
+        if old.suffix in (".png", ".svg") and old.stem in CAPTIONS:
+            old.unlink()
+    sessions = session_rows(data, rows)
+    write_csv(out / "episodes.csv", rows, EPISODE_COLUMNS)
+    write_csv(out / "sessions.csv", sessions, SESSION_COLUMNS)
+    figures = draw_figures(data, rows, figures_dir, fmt)
+    page = out / "report.html"
+    page.write_text(render(data, rows, sessions, figures, out, SESSION_COLUMNS))
+    return page

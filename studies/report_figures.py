@@ -1,0 +1,153 @@
+"""The report's figures from the episode table: reward per episode (001 Figs. 3, 4, 6), success against
+the random baseline with Wilson intervals (000 Fig. 7) and groups against each other (000 Figs. 8, 10).
+
+Each function takes the tidy episode rows (studies.report_tables), draws one figure with matplotlib's
+Agg backend, saves it as `<out>/<name>.<fmt>` (png or svg) and returns the path, or None when the data
+hold nothing to draw (no judged episode, a single group).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from studies.report_stats import RANDOM_BASELINE, Rate, rates_by
+
+FORMATS = ("png", "svg")
+
+
+def pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save(fig, out: Path, name: str, fmt: str) -> Path:
+    path = out / f"{name}.{fmt}"
+    fig.tight_layout()
+    metadata = {"Date": None} if fmt == "svg" else {}  # an SVG without its date: same data, same bytes
+    fig.savefig(path, dpi=110, metadata=metadata)
+    pyplot().close(fig)
+    return path
+
+
+def phase_marks(rows: list[dict[str, Any]]) -> list[tuple[str, int]]:
+    """(phase, index of its first row) at each change of phase along the rows."""
+    marks = []
+    for i, r in enumerate(rows):
+        if not marks or marks[-1][0] != r["phase"]:
+            marks.append((r["phase"], i))
+    return marks
+
+
+def _mark_phases(ax, marks: list[tuple[str, Any]], top: float) -> None:
+    for k, (phase, x) in enumerate(marks):
+        if k:
+            ax.axvline(x - 0.5, color="0.7", linewidth=0.8)
+        ax.text(x, top, " " + phase.replace("_", " "), fontsize=7, va="top", rotation=90, color="0.35")
+
+
+def reward_per_episode(rows: list[dict[str, Any]], out: Path, fmt: str) -> Path | None:
+    """Accumulated reward of every episode in study order, with a running mean and the phases."""
+    if not rows:
+        return None
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(9, 4.2))
+    x = np.arange(len(rows))
+    reward = np.array([r["reward"] for r in rows], float)
+    ax.plot(x, reward, "o-", color="C0", markersize=3, linewidth=1, label="accumulated reward (database)")
+    if len(rows) >= 5:
+        k = 5
+        mean = np.convolve(reward, np.ones(k) / k, mode="valid")
+        ax.plot(x[k - 1 :], mean, color="C0", linewidth=2.2, alpha=0.6, label=f"running mean of {k}")
+    task = [r["task_reward"] for r in rows]
+    if any(t is not None for t in task):
+        ax.plot(x, [np.nan if t is None else t for t in task], "s--", color="C3", markersize=2.5, linewidth=1,
+                label="task reward (touch, grasp, action costs)")  # fmt: skip
+    cards = [r["learner_rewards"] or 0 for r in rows]
+    if any(cards):
+        ax2 = ax.twinx()
+        ax2.bar(x, cards, color="C2", alpha=0.35, width=0.8, label="rewards the learner saw (white card)")
+        ax2.set_ylabel("rewards seen by the learner")
+        ax2.legend(loc="upper right", fontsize=8)
+    participants = list(dict.fromkeys(r["participant"] for r in rows))
+    if len(participants) > 1:
+        for p in participants[1:]:
+            first = next(i for i, r in enumerate(rows) if r["participant"] == p)
+            ax.axvline(first - 0.5, color="k", linewidth=0.6, linestyle=":")
+    ax.set_ylim(min(0.0, float(np.nanmin(reward))) - 0.1, max(1.0, float(np.nanmax(reward))) + 0.4)
+    _mark_phases(ax, phase_marks(rows), ax.get_ylim()[1])
+    ax.set_xlabel("episode (study order; dotted lines: next participant)")
+    ax.set_ylabel("accumulated reward per episode")
+    ax.set_title(f"{rows[0]['protocol']}: reward per episode (cf. 001 Figs. 3, 4, 6)")
+    ax.legend(loc="lower left", fontsize=8)
+    return save(fig, out, "reward_per_episode", fmt)
+
+
+def _rate_bars(ax, rates: list[Rate], title: str) -> None:
+    x = np.arange(len(rates))
+    values = np.array([r.rate for r in rates])
+    low = values - np.array([r.low for r in rates])
+    high = np.array([r.high for r in rates]) - values
+    ax.bar(x, values, color="C0", alpha=0.55, width=0.6)
+    ax.errorbar(x, values, yerr=[low, high], fmt="none", ecolor="k", capsize=4, linewidth=1)
+    ax.axhline(RANDOM_BASELINE, color="C3", linestyle="--", linewidth=1.2, label=f"random baseline {RANDOM_BASELINE}")
+    for xi, r in zip(x, rates, strict=True):
+        ax.text(xi, 1.02, f"{r.successes}/{r.n}", ha="center", fontsize=7)
+    ax.set_xticks(x, [r.label.replace("_", " ") for r in rates], rotation=30, ha="right", fontsize=8)
+    ax.set_ylim(0, 1.1)
+    ax.set_ylabel("success rate (95 % Wilson interval)")
+    ax.set_title(title, fontsize=10)
+    ax.legend(loc="upper left", fontsize=8)
+
+
+def success_vs_baseline(rows: list[dict[str, Any]], out: Path, fmt: str) -> Path | None:
+    """Success rate per phase against the random baseline 0.25 (000 Fig. 7); phases that judge only."""
+    judged = [r for r in rows if r["success"] is not None]
+    if not judged:
+        return None
+    rates = rates_by([r["phase"] for r in judged], [r["success"] for r in judged])
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(max(5.0, 0.7 * len(rates) + 2.5), 4.2))
+    _rate_bars(ax, rates, f"{rows[0]['protocol']}: success per phase against chance (cf. 000 Fig. 7)")
+    return save(fig, out, "success_vs_baseline", fmt)
+
+
+def comparison_key(rows: list[dict[str, Any]]) -> str | None:
+    """What to compare: groups if the study has several, else profiles, else roles (training/test)."""
+    for key in ("group", "profile", "role"):
+        if len({r[key] for r in rows if r[key]}) > 1:
+            return key
+    return None
+
+
+def group_comparison(rows: list[dict[str, Any]], out: Path, fmt: str) -> Path | None:
+    """Success rate and mean reward per group, profile or role (000 Figs. 8, 10)."""
+    key = comparison_key(rows)
+    if key is None:
+        return None
+    labels = [r[key] for r in rows]
+    order = list(dict.fromkeys(labels))
+    plt = pyplot()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 4))
+    judged = [r for r in rows if r["success"] is not None]
+    if judged:
+        _rate_bars(left, rates_by([r[key] for r in judged], [r["success"] for r in judged]), f"success by {key}")
+    else:
+        left.text(0.5, 0.5, "no episode judged success", ha="center", transform=left.transAxes)
+        left.set_axis_off()
+    for i, lab in enumerate(order):
+        values = np.array([r["reward"] for r in rows if r[key] == lab], float)
+        right.scatter(np.full(len(values), i) + np.linspace(-0.12, 0.12, len(values)), values, s=12, color="0.4")
+        right.errorbar(i, values.mean(), yerr=values.std(ddof=1) if len(values) > 1 else 0, fmt="o",
+                       color="C1", capsize=5, markersize=7)  # fmt: skip
+    right.set_xticks(range(len(order)), order, fontsize=8)
+    right.set_ylabel("accumulated reward per episode (mean ± sd)")
+    right.set_title(f"reward by {key}", fontsize=10)
+    fig.suptitle(f"{rows[0]['protocol']}: {key}s compared (cf. 000 Figs. 8, 10)", fontsize=11)
+    return save(fig, out, "group_comparison", fmt)

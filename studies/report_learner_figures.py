@@ -1,0 +1,166 @@
+"""The report's figures of what the learners decided, read from the recordings' `/learner/decisions`:
+the cognitive map's transition potentials across rewards (002 Fig. 5), its recruited states in the
+workspace and over time (002 Figs. 6, 7), and the control basis's decision boundary with the ball
+positions it separates (001 Fig. 5, from the episodes' rows).
+"""
+
+from __future__ import annotations
+
+from collections import Counter, defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from studies.report_data import RECRUITED, StudyData
+from studies.report_figures import pyplot, save
+
+GOAL_COLOURS = {"red": "C3", "green": "C2", None: "0.5"}
+LANDMARKS = ("pickup_place", "box1", "box2")
+
+
+def _events(study: StudyData, name: str) -> list[tuple[float, dict[str, Any], dict[str, Any]]]:
+    return [
+        (t, d, e) for s in study.sessions for t, d in s.decisions for e in d.get("events", ()) if e.get("event") == name
+    ]
+
+
+def _phase_spans(study: StudyData) -> list[tuple[str, float, float]]:
+    return [(e.phase, e.started_at_sim, e.ended_at_sim or e.started_at_sim) for s in study.sessions for e in s.episodes]
+
+
+def _shade_phases(ax, spans: list[tuple[str, float, float]]) -> None:
+    last = None
+    for phase, start, _end in spans:
+        if phase != last:
+            ax.axvline(start, color="0.75", linewidth=0.7)
+            ax.text(start, 1.0, " " + phase.replace("_", " "), transform=ax.get_xaxis_transform(), fontsize=6.5,
+                    va="top", rotation=90, color="0.35")  # fmt: skip
+            last = phase
+        if "reversal" in phase:
+            ax.axvspan(start, _end, color="C1", alpha=0.06, linewidth=0)
+
+
+def branch_state(study: StudyData) -> tuple[str | None, dict[str, list[tuple[float, float]]]]:
+    """The branching state the robot deliberated at most (most potentials logged over >= 2 outgoing
+    transitions) and each outgoing transition's potential over time."""
+    series: dict[str, list[tuple[float, float]]] = defaultdict(list)
+    for s in study.sessions:
+        for t, d in s.decisions:
+            for name, value in (d.get("potentials") or {}).items():
+                series[name].append((t, float(value)))
+    by_source: dict[str, list[str]] = defaultdict(list)
+    for name in series:
+        by_source[name.split("->")[0]].append(name)
+    branching = {src: names for src, names in by_source.items() if len(names) >= 2}
+    if not branching:
+        return None, {}
+    src = max(branching, key=lambda k: (sum(len(series[n]) for n in branching[k]), k))
+    return src, {n: series[n] for n in sorted(branching[src])}
+
+
+def map_potentials(study: StudyData, out: Path, fmt: str) -> Path | None:
+    """002 Fig. 5: potentials of the transitions the robot chose, and at its main branch, across rewards."""
+    selected = [(t, e) for t, _d, e in _events(study, "transition_selected") if e.get("potential") is not None]
+    if not selected:
+        return None
+    goals = {t: d.get("goal") for s in study.sessions for t, d in s.decisions}
+    rewards = [t for t, _d, _e in _events(study, "reward")]
+    plt = pyplot()
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 6.4), sharex=True)
+    for goal in ("red", "green", None):
+        pts = [(t, e["potential"]) for t, e in selected if goals.get(t) == goal]
+        if pts:
+            top.scatter(*zip(*pts, strict=True), s=7, color=GOAL_COLOURS[goal], label=f"goal {goal or 'none'}")
+    top.set_ylabel("potential of the chosen transition")
+    top.set_title(f"{study.study.protocol_name}: transition potentials across rewards (cf. 002 Fig. 5)", fontsize=10)
+    src, branch = branch_state(study)
+    for k, (name, pts) in enumerate(branch.items()):
+        bottom.step(*zip(*pts, strict=True), where="post", color=f"C{k % 10}", label=f"{name}", linewidth=1.3)
+    bottom.set_ylabel(f"potentials out of state {src}" if src is not None else "no branching state")
+    bottom.set_xlabel("session time [s]")
+    for ax in (top, bottom):
+        for t in rewards:
+            ax.axvline(t, color="C2", linewidth=0.9, alpha=0.7)
+        _shade_phases(ax, _phase_spans(study))
+    top.plot([], [], color="C2", label=f"reward (white card), {len(rewards)}")
+    top.legend(fontsize=7, loc="upper left")
+    if branch:
+        bottom.legend(fontsize=7, loc="upper left", title="transition", title_fontsize=7)
+    return save(fig, out, "map_potentials", fmt)
+
+
+def tool_position(frames: dict[str, list]) -> np.ndarray | None:
+    """The gripper's position at each recruitment: the fingers' midpoint (or the last link) from /tf."""
+    fingers = [f for f in frames if "finger" in f]
+    links = sorted(f for f in frames if "link" in f)
+    use = fingers or links[-1:]
+    if not use:
+        return None
+    return np.mean([np.array([p for _t, p in frames[f]], float) for f in use], axis=0)
+
+
+def recruited_states(study: StudyData, out: Path, fmt: str) -> Path | None:
+    """002 Figs. 6, 7: where the recruited states put the gripper, and how the map grew over time."""
+    recruits = _events(study, RECRUITED)
+    if not recruits:
+        return None
+    plt = pyplot()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.6), gridspec_kw={"width_ratios": [1, 1.4]})
+    for s in study.sessions:
+        pos = tool_position(s.tool_path)
+        if pos is None:
+            continue
+        times = np.array([t for t, _p in next(iter(s.tool_path.values()))])
+        sc = left.scatter(pos[:, 0], pos[:, 1], c=times, cmap="viridis", s=14)
+        for name in LANDMARKS:
+            if name in s.tool_path:
+                x, y, _z = s.tool_path[name][0][1]
+                left.scatter([x], [y], marker="s", s=220, facecolors="none", edgecolors="k")
+                left.annotate(name.replace("_", " "), (x, y), textcoords="offset points", xytext=(8, 8), fontsize=8)
+        fig.colorbar(sc, ax=left, label="recruited at [s]")
+    left.scatter([0], [0], marker="^", color="k", s=40)
+    left.set_aspect("equal", adjustable="datalim")
+    left.set_xlabel("x [m] (world)")
+    left.set_ylabel("y [m]")
+    left.set_title(f"{len(recruits)} recruited states: the gripper there (cf. 002 Fig. 6)", fontsize=9)
+    growth = sorted(
+        (t, d.get("n_states", 0), d.get("n_transitions", 0)) for s in study.sessions for t, d in s.decisions
+    )
+    t, n_states, n_transitions = (np.array(v, float) for v in zip(*growth, strict=True))
+    right.step(t, n_states, where="post", label="states", color="C0")
+    right.step(t, n_transitions, where="post", label="transitions", color="C1")
+    _shade_phases(right, _phase_spans(study))
+    right.set_xlabel("session time [s]")
+    right.set_ylabel("size of the map")
+    right.set_title("the map grows while people teach (cf. 002 Fig. 7)", fontsize=9)
+    right.legend(fontsize=8, loc="lower right")
+    return save(fig, out, "recruited_states", fmt)
+
+
+def decision_boundary(study: StudyData, rows: list[dict[str, Any]], out: Path, fmt: str) -> Path | None:
+    """001 Fig. 5: ball positions as the robot saw them, + grasped and o not, with its boundaries on x."""
+    pts = [(r["object_x"], r["object_y"], bool(r["success"])) for r in rows if r["object_x"] is not None]
+    boundaries = Counter()
+    for s in study.sessions:
+        for ep in s.episodes:
+            for b in ep.data.get("boundaries") or []:
+                if b.get("feature") == "obj_x":
+                    boundaries[round(float(b["threshold"]), 4)] += 1
+    if len(pts) < 2:
+        return None
+    xy = np.array([(x, y) for x, y, _ in pts], float)
+    ok = np.array([g for _, _, g in pts], bool)
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    ax.scatter(xy[ok, 0], xy[ok, 1], marker="+", s=60, color="C0", label=f"grasped ({ok.sum()})")
+    ax.scatter(xy[~ok, 0], xy[~ok, 1], marker="o", s=30, facecolors="none", edgecolors="C3",
+               label=f"not grasped ({(~ok).sum()})")  # fmt: skip
+    for k, (threshold, n) in enumerate(sorted(boundaries.items())):
+        ax.axvline(threshold, color=f"C{k + 4}", linestyle="--", label=f"boundary on x: {threshold} m ({n} episodes)")
+    ax.set_xlabel("ball x [m] (as the robot triangulated it)")
+    ax.set_ylabel("ball y [m]")
+    ax.set_title(f"{study.study.protocol_name}: where the ball was, and the learned boundary (cf. 001 Fig. 5)",
+                 fontsize=9)  # fmt: skip
+    ax.legend(fontsize=7, loc="best")
+    return save(fig, out, "decision_boundary", fmt)
