@@ -14,7 +14,6 @@ from learning.perception import PerceptionConfig
 from learning.q_learning import IntrinsicReward
 
 NESTED = {"perception": PerceptionConfig, "look_around": LookAroundConfig, "reward": IntrinsicReward}
-IGNORED = ("camera",)  # read by the runner for the world's cameras, not by the learner
 
 
 def _build(cls, table: Mapping[str, Any], where: str):
@@ -35,4 +34,4 @@ def _build(cls, table: Mapping[str, Any], where: str):
 
 
 def config_from_mapping(table: Mapping[str, Any]) -> ControlBasisConfig:
-    return _build(ControlBasisConfig, {k: v for k, v in table.items() if k not in IGNORED}, "learner.config")
+    return _build(ControlBasisConfig, table, "learner.config")

@@ -86,9 +86,10 @@ class StudyLiveSession(LiveSession):
 
     # -- the session thread ---------------------------------------------------------------------------
     def _make_world(self):
-        from sim.world import World, WorldConfig
+        from sim.world import World
+        from studies.runner import world_config_for
 
-        world = World(self._world_config or WorldConfig())
+        world = World(self._world_config or world_config_for(self.plan.protocol))  # the protocol's [world]
         first = self.plan.schedule.episodes[0]
         world.reset(self.plan.protocol.scenario, 0, person_present=first.person_present)
         return world

@@ -1,14 +1,17 @@
 """Study protocols: versioned TOML files, strictly validated into frozen dataclasses, and their registry.
 
-Schema, `format_version = 1` (reference with a full example: docs/protocols.md). `*` marks optional keys.
+Schema, `format_version = 2` (reference with a full example: docs/protocols.md). `*` marks optional keys.
+Format 1 is the same without `[world]`; both load.
 
-    format_version = 1              # integer; the file format (FORMAT_VERSIONS)
+    format_version = 2              # integer; the file format (FORMAT_VERSIONS)
     name = "demo"                   # [a-z0-9][a-z0-9_-]*, must equal the file stem
     version = "1.0"                 # string, the researcher's version of this protocol
     description* = ""  notes* = ""  # notes: readings of ambiguous seeds, kept beside the numbers
     robot = "katana"                # ROBOTS
     scenario = "katana_pick_place"  # SCENARIOS, must belong to `robot`
     seed = 0                        # integer >= 0; the CLI may override it
+    [world]*        camera* = {width, height} [px], image_hz* (0 < Hz <= 100): the robot's camera images
+                    (studies/protocol_world.py; format 2 only; a key left out is the world's default)
     [learner]       kind (LEARNER_KINDS), carry_across_participants (bool), config* (free table)
     [participants]  kind (PARTICIPANT_KINDS), training, test (int >= 0, sum >= 1), groups* (unique
                     strings), counterbalance* (COUNTERBALANCE, default "none"), counterbalance_phases*
@@ -46,8 +49,9 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from studies.errors import ProtocolError
+from studies.protocol_world import WORLD_KEYS, WorldSpec, parse_world
 
-FORMAT_VERSIONS = (1,)
+FORMAT_VERSIONS = (1, 2)  # 2 adds the optional [world] section
 ROBOTS = ("dexter", "katana")
 SCENARIOS: dict[str, str] = {  # scenario -> robot it runs on
     "dexter_table": "dexter",
@@ -181,6 +185,7 @@ class Protocol:
     instructions: str
     phases: tuple[Phase, ...]
     notes: str = ""
+    world: WorldSpec = WorldSpec()  # the [world] section (format 2); defaults: the world's own
     source: Path | None = field(default=None, compare=False)
 
     @cached_property
@@ -194,7 +199,7 @@ class Protocol:
     def to_dict(self) -> dict[str, Any]:
         """The canonical content, shaped like the TOML file with every default filled in."""
         plan = self.participants
-        return {
+        out = {
             "format_version": self.format_version,
             "name": self.name,
             "version": self.version,
@@ -221,6 +226,9 @@ class Protocol:
             "instructions": {"text": self.instructions},
             "phases": [p.to_dict() for p in self.phases],
         }
+        if world := self.world.to_dict():  # only what the file sets: a format 1 protocol keeps its hash
+            out["world"] = world
+        return out
 
 
 def protocol_hash(protocol: Protocol) -> str:
@@ -442,7 +450,7 @@ def _participants(t: _Table) -> ParticipantPlan:
 
 # fmt: off
 _ROOT_KEYS = ("format_version", "name", "version", "description", "notes", "robot", "scenario", "seed",
-              "learner", "participants", "consent", "instructions", "phases")
+              "world", "learner", "participants", "consent", "instructions", "phases")
 _PHASE_KEYS = ("name", "role", "episodes", "exploration", "person_present", "timeout_s", "placement",
                "params", "notes")
 # fmt: on
@@ -468,6 +476,7 @@ def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Prot
             f"{scenario!r} runs on robot {SCENARIOS[scenario]!r}, not {robot!r}",
             [s for s, r in SCENARIOS.items() if r == robot],
         )
+    world = parse_world(root.table("world", WORLD_KEYS), fmt) if "world" in data else WorldSpec()
     learner = root.table("learner", ("kind", "carry_across_participants", "config"))
     participants = _participants(root.table("participants", _PLAN_KEYS))
     consent = root.table("consent", ("version", "text"))
@@ -500,5 +509,6 @@ def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Prot
         instructions=root.table("instructions", ("text",)).name("text"),
         phases=phases,
         notes=root.string("notes", ""),
+        world=world,
         source=Path(file) if isinstance(file, Path) else None,
     )

@@ -12,6 +12,7 @@ import hashlib
 import itertools
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -89,7 +90,7 @@ def run_protocol(
         study = db.create_study(
             f"{protocol.name}-seed{seed}-run{run_index}", protocol.name, protocol.hash, protocol.version
         )
-        world = World(world_config or _world_config(protocol))
+        world = World(world_config or world_config_for(protocol))
         model_hash = None
         results: dict[str, list[EpisodeResult]] = {}
         run: dict[str, Any] = {"world": world, "learners": {}, "participants": {}, "out": out}
@@ -160,14 +161,11 @@ def run_protocol(
         db.close()
 
 
-def _world_config(protocol: Protocol) -> WorldConfig:
-    """The cameras' image size from the learner's config (`camera = {width, height}`), else the defaults."""
-    camera = dict(protocol.learner.config).get("camera", {})
-    default = WorldConfig()
-    return WorldConfig(
-        image_width=int(camera.get("width", default.image_width)),
-        image_height=int(camera.get("height", default.image_height)),
-    )
+def world_config_for(protocol: Protocol, base: WorldConfig | None = None) -> WorldConfig:
+    """The WorldConfig a protocol's sessions run in: `base` (default `WorldConfig()`) with what the
+    protocol's `[world]` section sets (camera image size, image rate). Headless runs and live study
+    sessions both build their world from this."""
+    return replace(base or WorldConfig(), **protocol.world.world_config_overrides())
 
 
 def _progress(total: int, enabled: bool, name: str):

@@ -104,7 +104,8 @@ MALFORMED = {
     ),
     "missing key": ("exploration = true\n", "", "phases[0].exploration", "true or false"),
     "name mismatch": ('name = "demo"', 'name = "other"', "name", "'demo'"),
-    "format version": ("format_version = 1", "format_version = 2", "format_version", "allowed: 1"),
+    "format version": ("format_version = 1", "format_version = 3", "format_version", "allowed: 1, 2"),
+    "world in format 1": ("seed = 0\n", "seed = 0\n[world]\nimage_hz = 5.0\n", "world", "format_version = 2"),
     "no profiles": (
         '[[participants.profiles]]\nname = "naive"\nweight = 1.0',
         "",
@@ -243,3 +244,72 @@ def test_the_documented_example_loads_and_compiles(tmp_path):
     assert all((b.x, b.y) == (0.6, -0.25) or 0.5 <= b.x <= 0.7 for b in box)
     assert all(-3.15 < e.placements[0].yaw < 3.15 for ps in s.participants for e in ps.episodes)
     assert s.participants[5].episodes[0].params == {} and s.participants[0].episodes[0].params["rewarded_object"]
+
+
+# -- the [world] section (format 2) -------------------------------------------------------------------
+
+DEMO_V2 = DEMO_TEXT.replace("format_version = 1", "format_version = 2", 1)
+WORLD = "[world]\ncamera = { width = 160, height = 120 }\nimage_hz = 5.0\n"
+
+
+def _with_world(world: str) -> str:
+    return DEMO_V2.replace("seed = 0\n", f"seed = 0\n\n{world}\n", 1)
+
+
+def test_the_world_section_sets_the_worlds_cameras_and_keeps_old_protocols_as_they_were(tmp_path):
+    from sim.world import WorldConfig
+    from studies.protocol_world import WorldSpec
+    from studies.runner import world_config_for
+
+    p = load_protocol(_write(tmp_path, _with_world(WORLD)))
+    assert p.world == WorldSpec(160, 120, 5.0) and p.to_dict()["world"] == {
+        "camera": {"width": 160, "height": 120},
+        "image_hz": 5.0,
+    }
+    assert parse_protocol(p.to_dict(), p.source) == p
+    config = world_config_for(p)
+    assert (config.image_width, config.image_height, config.camera_rate_hz) == (160, 120, 5.0)
+    assert world_config_for(p, WorldConfig(render_cameras=False)).render_cameras is False  # the rest is kept
+
+    # Left out, a key is the world's default; an absent or empty [world] is not in the hash.
+    only_hz = load_protocol(_write(tmp_path, _with_world("[world]\nimage_hz = 5.0")))
+    assert (world_config_for(only_hz).image_width, world_config_for(only_hz).camera_rate_hz) == (80, 5.0)
+    bare = load_protocol(_write(tmp_path, DEMO_V2))
+    assert bare.world == WorldSpec() and "world" not in bare.to_dict()
+    assert load_protocol(_write(tmp_path, _with_world("[world]"))).hash == bare.hash != p.hash
+    assert world_config_for(bare) == WorldConfig()
+
+    # Format 1 protocols (demo, pick_and_place) load as before: no world section, the world's defaults.
+    for name in ("demo", "pick_and_place"):
+        old = load_named(name)
+        assert old.format_version == 1 and "world" not in old.to_dict() and world_config_for(old) == WorldConfig()
+    declarative = load_named("declarative")
+    assert declarative.format_version == 2 and declarative.world == WorldSpec(320, 240, 10.0)
+    assert "camera" not in declarative.learner.config
+
+
+BAD_WORLDS = {
+    "unknown key": ("[world]\nfps = 10", "world.fps", "camera, image_hz"),
+    "not a table": ('world = "big"', "world", "a table"),
+    "camera not a table": ("[world]\ncamera = 320", "world.camera", "a table"),
+    "camera unknown key": ("[world]\ncamera = { width = 32, height = 24, d = 3 }", "world.camera.d", "height, width"),
+    "camera without height": ("[world]\ncamera = { width = 320 }", "world.camera.height", "an integer in [12, 960]"),
+    "width too small": ("[world]\ncamera = { width = 8, height = 120 }", "world.camera.width", "[16, 1280]"),
+    "width too large": ("[world]\ncamera = { width = 4000, height = 120 }", "world.camera.width", "[16, 1280]"),
+    "width a float": ("[world]\ncamera = { width = 320.5, height = 240 }", "world.camera.width", "an integer"),
+    "height a bool": ("[world]\ncamera = { width = 320, height = true }", "world.camera.height", "an integer"),
+    "image_hz zero": ("[world]\nimage_hz = 0", "world.image_hz", "> 0"),
+    "image_hz too fast": ("[world]\nimage_hz = 500.0", "world.image_hz", "(0, 100]"),
+    "image_hz a string": ('[world]\nimage_hz = "fast"', "world.image_hz", "a finite number"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_WORLDS))
+def test_a_bad_world_section_names_file_key_and_allowed_values(tmp_path, case):
+    world, key, allowed = BAD_WORLDS[case]
+    path = _write(tmp_path, _with_world(world))
+    with pytest.raises(ProtocolError) as info:
+        load_protocol(path)
+    message = str(info.value)
+    assert str(path) in message and f": {key}: " in message and allowed in message, message
+    assert info.value.key == key
