@@ -28,6 +28,7 @@ from server.errors import (
     SessionStateError,
 )
 from server.relay import router as viewer_router
+from server.review_routes import router as review_router
 from server.schemas import API_VERSION, clean_errors
 from server.sessions import SessionNotFoundError, SessionRegistry
 from server.settings import Settings, experimenter_token, get_settings
@@ -67,6 +68,7 @@ def create_app(
         app.state.auth = Authenticator(token, sessions.session_of_token)
         app.state.experimenter_token = token
         app.state.demo = None
+        app.state.reviews = _review_registry(sessions, settings)  # recorded sessions, opened on demand
         try:
             if demo_protocol is not None:
                 entry, participant_token = await asyncio.to_thread(
@@ -83,6 +85,7 @@ def create_app(
             yield
         finally:
             await asyncio.to_thread(sessions.close_all)
+            await asyncio.to_thread(app.state.reviews.close_all)
 
     app = FastAPI(
         title="Dyad Studio",
@@ -94,7 +97,21 @@ def create_app(
     _install_error_handlers(app)
     app.include_router(api_router)
     app.include_router(viewer_router)
+    app.include_router(review_router)
     return app
+
+
+def _review_registry(sessions: SessionRegistry, settings: Settings):
+    """Reviews of the data folder's recorded sessions (server/review_routes.py), by database session id."""
+    from server.errors import InvalidRequestError
+    from server.review_registry import ReviewRegistry, studio_source
+
+    def resolve(session_id: int):
+        if sessions.records is None:
+            raise InvalidRequestError("this studio has no data folder, so no recorded sessions to review")
+        return studio_source(sessions.records, settings.protocol_dir, session_id)
+
+    return ReviewRegistry(resolve)
 
 
 def _install_error_handlers(app: FastAPI) -> None:

@@ -19,6 +19,8 @@ Format 1 is the same without `[world]`; both load.
                     simulated participants, forbidden for real ones)
     [consent]       version (string), text (string)
     [instructions]  text (string)
+    [review]*       codes* (unique non-empty strings): the codes reviewers give intervals of a recorded
+                    session (docs/review.md); any format, and left out of the hash when empty
     [[phases]]      name (unique), role (PHASE_ROLES), episodes (>= 1), exploration, person_present
                     (bools), timeout_s (> 0, simulated seconds), notes*, params* (free table for the
                     scenario), placement* (a table or an array of tables, one per object):
@@ -186,6 +188,7 @@ class Protocol:
     phases: tuple[Phase, ...]
     notes: str = ""
     world: WorldSpec = WorldSpec()  # the [world] section (format 2); defaults: the world's own
+    review_codes: tuple[str, ...] = ()  # the [review] section: codes for reviewers' coded intervals
     source: Path | None = field(default=None, compare=False)
 
     @cached_property
@@ -228,6 +231,8 @@ class Protocol:
         }
         if world := self.world.to_dict():  # only what the file sets: a format 1 protocol keeps its hash
             out["world"] = world
+        if self.review_codes:  # only when set: protocols without [review] keep their hash
+            out["review"] = {"codes": list(self.review_codes)}
         return out
 
 
@@ -414,6 +419,10 @@ def _phase(t: _Table) -> Phase:
     )
 
 
+def _review_codes(t: _Table) -> tuple[str, ...]:
+    return _unique(t, "codes", t._get("codes", (list,), "an array of strings", []))
+
+
 def _unique(t: _Table, key: str, values: list[Any]) -> tuple[str, ...]:
     for i, v in enumerate(values):
         if not isinstance(v, str) or not v.strip():
@@ -450,7 +459,7 @@ def _participants(t: _Table) -> ParticipantPlan:
 
 # fmt: off
 _ROOT_KEYS = ("format_version", "name", "version", "description", "notes", "robot", "scenario", "seed",
-              "world", "learner", "participants", "consent", "instructions", "phases")
+              "world", "learner", "participants", "consent", "instructions", "phases", "review")
 _PHASE_KEYS = ("name", "role", "episodes", "exploration", "person_present", "timeout_s", "placement",
                "params", "notes")
 # fmt: on
@@ -510,5 +519,6 @@ def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Prot
         phases=phases,
         notes=root.string("notes", ""),
         world=world,
+        review_codes=_review_codes(root.table("review", ("codes",))) if "review" in data else (),
         source=Path(file) if isinstance(file, Path) else None,
     )

@@ -20,7 +20,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: annotations (review)
 PARTICIPANT_ROLES = ("training", "test")
 PARTICIPANT_STATUSES = ("enrolled", "consented", "active", "completed", "withdrawn")
 SESSION_STATUSES = ("created", "running", "paused", "completed", "aborted", "recovered")
@@ -149,3 +149,22 @@ class Assignment(Base):
     participant_id: Mapped[int | None] = mapped_column(ForeignKey("participants.id", ondelete="CASCADE"), index=True)
     decision: Mapped[dict[str, Any]] = mapped_column(JSON)
     at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)
+
+
+ANNOTATION_KINDS = ("bookmark", "interval")
+
+
+class Annotation(Base):
+    """A reviewer's mark on a recorded session: a bookmark at one time, or a coded interval (review)."""
+
+    __tablename__ = "annotations"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    session_id: Mapped[int] = mapped_column(ForeignKey("sessions.id", ondelete="CASCADE"), index=True)
+    reviewer: Mapped[str] = mapped_column(String(64))
+    kind: Mapped[str] = mapped_column(String(16))  # ANNOTATION_KINDS
+    code: Mapped[str | None] = mapped_column(String(64))  # one of the protocol's [review] codes (intervals)
+    start_s: Mapped[float] = mapped_column(Float)  # session time [s]
+    end_s: Mapped[float | None] = mapped_column(Float)  # intervals only
+    note: Mapped[str] = mapped_column(Text, default="")
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)

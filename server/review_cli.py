@@ -1,0 +1,103 @@
+"""`dyad review FILE.mcap`: serve one recording for review on 127.0.0.1 and print its URL.
+
+The same routes and viewer as the studio's review (server/review_routes.py) in a small app of its own,
+with a fresh token in the printed link. Annotations are stored when the file belongs to a study
+database: `dyad.db` beside the file or one folder up (a `dyad run` folder, a studio's data folder) with a
+session whose recording is this file; otherwise the panel says they are off. A file cut off by a crash
+is reviewed once salvaged (`--salvage` does it in place, as the next `dyad run` would).
+"""
+
+from __future__ import annotations
+
+import secrets
+import sys
+from pathlib import Path
+
+
+def find_session(path: Path):
+    """(database, session id) of the study database that holds this recording, else (None, None)."""
+    from studies.storage import open_database
+
+    for folder in (path.parent, path.parent.parent):
+        db_path = folder / "dyad.db"
+        if not db_path.exists():
+            continue
+        db = open_database(f"sqlite:///{db_path.resolve()}")
+        for status in ("completed", "aborted", "recovered"):
+            for row in db.sessions_with_status(status):
+                if row.mcap_path and Path(row.mcap_path).resolve() == path.resolve():
+                    return db, row.id
+        db.close()
+    return None, None
+
+
+def build_review_app(path: Path, token: str, reviewer: str = "reviewer"):
+    """(FastAPI app, session key in its URLs) serving `path` for review."""
+    from fastapi import FastAPI
+
+    from server.app import _install_error_handlers
+    from server.auth import Authenticator
+    from server.review_registry import DbAnnotations, ReviewRegistry, ReviewSource, protocol_codes
+    from server.review_routes import router
+    from server.sessions import SessionNotFoundError
+    from server.settings import Settings
+    from studies.recording.reader import SessionReader
+
+    with SessionReader(path) as reader:
+        protocol = str(reader.metadata().get("protocol", ""))
+    db, session_id = find_session(path)
+    key = session_id or 1
+    annotations = DbAnnotations(db, session_id, reviewer) if db is not None else None
+    source = ReviewSource(path, protocol_codes(protocol), annotations)
+
+    def resolve(asked: int) -> ReviewSource:
+        if asked != key:
+            raise SessionNotFoundError(f"this review serves session {key} only")
+        return source
+
+    app = FastAPI(title="Dyad Studio review")
+    app.state.settings = Settings(data_dir=path.parent)
+    app.state.auth = Authenticator(token, lambda hashed: None)
+    app.state.reviews = ReviewRegistry(resolve)
+    app.state.review_db = db
+    _install_error_handlers(app)
+    app.include_router(router)
+    return app, key
+
+
+def review_main(file: str, host: str = "127.0.0.1", port: int = 8010, salvage: bool = False) -> int:
+    import uvicorn
+
+    from server.serve import uvicorn_config
+    from server.settings import Settings
+    from studies.recording.errors import RecordingError
+    from studies.recording.salvage import is_finished
+    from studies.recording.salvage import salvage as salvage_file
+
+    path = Path(file)
+    if not path.is_file():
+        print(f"dyad review: no such file {path}", file=sys.stderr)
+        return 2
+    try:
+        if not is_finished(path):
+            if not salvage:
+                print(f"dyad review: {path} was cut off (a crash?); rerun with --salvage to repair it in place",
+                      file=sys.stderr)  # fmt: skip
+                return 2
+            report = salvage_file(path)
+            print(f"salvaged {report.messages_recovered} messages (up to {report.last_time} s)")
+        token = secrets.token_urlsafe(24)
+        app, key = build_review_app(path, token)
+    except RecordingError as exc:
+        print(f"dyad review: {exc}", file=sys.stderr)
+        return 2
+    settings = Settings(host=host, port=port, data_dir=path.parent)
+    print(f"Reviewing {path.name}:\n  http://{host}:{port}/review/{key}?token={token}\n(Ctrl-C to stop)", flush=True)
+    server = uvicorn.Server(uvicorn_config(app, settings, log_level="warning"))
+    try:
+        server.run()
+    finally:
+        app.state.reviews.close_all()
+        if app.state.review_db is not None:
+            app.state.review_db.close()
+    return 0

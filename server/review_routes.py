@@ -1,0 +1,136 @@
+"""Review routes (experimenter only): open a recorded session in the review viewer, its annotations, exports.
+
+    GET  /review/{session_id}                          the review page (viser's client, relayed)
+    WS   /review/{session_id}/ws                       its websocket, relayed to the session's ReviewViewer
+    GET  /api/recordings/{session_id}/annotations.csv  every reviewer's annotations of the session
+    POST /api/recordings/{session_id}/annotations      add one (JSON: reviewer, kind, start_s, end_s, code, note)
+    GET  /api/recordings/{session_id}/export.html      self-contained page with a playback bar (?start=&end=&fps=)
+
+`session_id` is the session's row id in the study database (`dyad.db` of the data folder). The token
+comes as `Authorization: Bearer` or `?token=` (the page's link and its websocket).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Path, Query, Request
+from fastapi.responses import HTMLResponse, PlainTextResponse
+from pydantic import BaseModel, Field
+from starlette.websockets import WebSocket
+
+from server.relay import _PAGE_HEADERS, _POINT_AT_RELAY, deny, origin_allowed, relay, viser_client_html
+
+router = APIRouter(tags=["review"])
+SessionNumber = Annotated[int, Path(ge=1, le=2**62, description="the session's id in the study database")]
+
+
+def _experimenter(conn) -> None:
+    from server.auth import presented_token
+
+    conn.app.state.auth.experimenter(presented_token(conn))
+
+
+def _reviews(conn):
+    return conn.app.state.reviews
+
+
+def review_page(session_id: int) -> str:
+    html = viser_client_html()
+    script = _POINT_AT_RELAY % json.dumps(f"/review/{session_id}/ws")
+    head = html.find("<head>") + len("<head>")
+    return html[:head] + script + html[head:] if head >= len("<head>") else script + html
+
+
+@router.get("/review/{session_id}", response_class=HTMLResponse, include_in_schema=False)
+async def review(request: Request, session_id: SessionNumber):
+    """The review page of a recorded session: the 3D scene, a timeline, the learner's state beside it."""
+    _experimenter(request)
+    await asyncio.to_thread(_reviews(request).open, session_id)
+    return HTMLResponse(review_page(session_id), headers=_PAGE_HEADERS)
+
+
+@router.websocket("/review/{session_id}/ws")
+async def review_socket(websocket: WebSocket, session_id: int):
+    from server.auth import AuthError
+
+    try:
+        _experimenter(websocket)
+    except AuthError as exc:
+        return await deny(websocket, exc.status, exc.detail)
+    if not origin_allowed(websocket, websocket.app.state.settings.allowed_origins):
+        return await deny(websocket, 403, "origin not allowed")
+    viewer = _reviews(websocket).get(session_id)
+    if viewer is None:
+        return await deny(websocket, 404, f"review {session_id} is not open: load /review/{session_id} first")
+    await relay(websocket, viewer.port)  # the reviewer drives the timeline: not watch-only
+
+
+@router.get("/api/recordings/{session_id}/annotations.csv", response_class=PlainTextResponse)
+async def annotations_csv(request: Request, session_id: SessionNumber, reviewer: str | None = None):
+    """Every reviewer's bookmarks and coded intervals of the session (or one reviewer's), as CSV."""
+    from studies.annotations import to_csv
+
+    _experimenter(request)
+    source = await asyncio.to_thread(_reviews(request).source, session_id)
+    if source.annotations is None:
+        return PlainTextResponse(to_csv([]), media_type="text/csv")
+    rows = await asyncio.to_thread(source.annotations.db.annotations_of, session_id, reviewer)
+    headers = {"Content-Disposition": f'attachment; filename="session{session_id}_annotations.csv"'}
+    return PlainTextResponse(to_csv(rows), media_type="text/csv", headers=headers)
+
+
+class AnnotationIn(BaseModel):
+    reviewer: str = Field(min_length=1, max_length=64)
+    kind: Literal["bookmark", "interval"]
+    start_s: float = Field(ge=0, allow_inf_nan=False)
+    end_s: float | None = Field(None, ge=0, allow_inf_nan=False)
+    code: str | None = Field(None, max_length=64)
+    note: str = Field("", max_length=2000)
+
+
+@router.post("/api/recordings/{session_id}/annotations", status_code=201)
+async def add_annotation(request: Request, session_id: SessionNumber, body: AnnotationIn):
+    """Add a bookmark or a coded interval (the code must be one of the protocol's `[review] codes`)."""
+    from server.errors import InvalidRequestError
+
+    _experimenter(request)
+    source = await asyncio.to_thread(_reviews(request).source, session_id)
+    if source.annotations is None:
+        raise InvalidRequestError(f"session {session_id} has no study database for annotations")
+    if body.kind == "interval" and body.code not in source.codes:
+        raise InvalidRequestError(f"unknown code {body.code!r}; the protocol's codes: {list(source.codes)}")
+    row = await asyncio.to_thread(
+        source.annotations.add, body.reviewer, body.kind, body.start_s, body.end_s, body.code, body.note
+    )
+    return {"id": row.id, "session_id": session_id, **body.model_dump()}
+
+
+@router.get("/api/recordings/{session_id}/export.html", response_class=HTMLResponse)
+async def export(
+    request: Request,
+    session_id: SessionNumber,
+    start: Annotated[float | None, Query(ge=0, allow_inf_nan=False)] = None,
+    end: Annotated[float | None, Query(ge=0, allow_inf_nan=False)] = None,
+    fps: Annotated[float, Query(gt=0, le=60, allow_inf_nan=False)] = 10.0,
+):
+    """The session (or [start, end] of it) as one self-contained HTML page with a playback bar."""
+    from server.errors import InvalidRequestError
+    from server.review_export import export_html
+    from studies.review_index import TimelineIndex
+
+    _experimenter(request)
+    source = await asyncio.to_thread(_reviews(request).source, session_id)
+
+    def build() -> str:
+        with TimelineIndex.open(source.path) as index:
+            return export_html(index, start, end, fps)
+
+    try:
+        html = await asyncio.to_thread(build)
+    except ValueError as exc:
+        raise InvalidRequestError(str(exc)) from exc
+    headers = {"Content-Disposition": f'attachment; filename="session{session_id}.html"'}
+    return HTMLResponse(html, headers=headers)

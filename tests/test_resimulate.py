@@ -1,0 +1,89 @@
+"""Re-simulation of a headless session from its recorded inputs and seeds: the joint states come back
+exactly (divergence zero); a different learner config on the same inputs is an ablation, written as a
+new recording; recordings that cannot be re-run as they were are refused with the reason."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from studies.errors import StudiesError
+from studies.recording import SessionReader, SessionRecorder
+from studies.recording import channels as ch
+from studies.resimulate import resimulate, resimulate_main
+from studies.review_index import TimelineIndex
+from studies.runner import run_protocol
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("demo")
+    run_protocol("demo", 0, out, participants=1, progress=False)
+    (path,) = sorted(out.glob("*.mcap"))
+    return path
+
+
+def _inputs(path: Path) -> list[tuple[float, dict]]:
+    with SessionReader(path) as r:
+        return [(m.t, m.data) for m in r.messages([ch.TOPIC_HUMAN_INPUTS])]
+
+
+def test_resimulating_a_deterministic_session_reproduces_its_joint_states_exactly(demo, tmp_path):
+    report = resimulate(demo, tmp_path / "again.mcap")
+    with TimelineIndex.open(demo) as a, TimelineIndex.open(tmp_path / "again.mcap") as b:
+        ta, qa = a.joint_states()
+        tb, qb = b.joint_states()
+    assert len(ta) > 100 and report.joint_samples == len(ta) and report.joint_samples_missing == 0
+    np.testing.assert_array_equal(ta, tb)
+    np.testing.assert_array_equal(qa, qb)  # bit for bit
+    assert report.max_joint_divergence == 0.0 and report.first_divergence_s is None
+    assert report.outcomes_resimulated == report.outcomes_recorded == ["script_completed", "script_completed"]
+    assert report.identical
+    recorded = _inputs(demo)
+    assert report.inputs_replayed == len(recorded)
+    assert _inputs(tmp_path / "again.mcap") == recorded  # every input at the step it was given in
+    with SessionReader(tmp_path / "again.mcap") as r:
+        assert r.metadata()["resimulated_from"] == demo.name
+
+
+def test_an_ablation_runs_another_learner_config_on_the_same_inputs(demo, tmp_path):
+    out = tmp_path / "slow.mcap"
+    report = resimulate(demo, out, {"max_speed": 0.5})
+    assert report.learner_config == {"max_speed": 0.5}
+    assert report.inputs_replayed > 0
+    assert report.max_joint_divergence > 0.1  # a slower arm is elsewhere at the same times
+    assert report.first_divergence_s is not None and report.first_divergence_s < 1.0
+    assert not report.identical
+    with SessionReader(out) as r:
+        assert json.loads(r.metadata()["learner_config_overrides"]) == {"max_speed": 0.5}
+    recorded = [t for t, d in _inputs(demo) if d["kind"] != "drag"]
+    replayed = [t for t, d in _inputs(out) if d["kind"] != "drag"]
+    assert replayed[: len(recorded) // 2] == recorded[: len(recorded) // 2]  # the same hands, open loop
+
+
+def test_the_cli_prints_the_report_and_fails_when_the_rerun_diverges(demo, tmp_path, capsys):
+    assert resimulate_main(str(demo), str(tmp_path / "cli.mcap"), None) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["identical"] is True and printed["max_joint_divergence"] == 0.0
+    with pytest.raises(StudiesError, match="JSON"):
+        resimulate_main(str(demo), str(tmp_path / "x.mcap"), "{not json")
+    with pytest.raises(StudiesError, match="no such recording"):
+        resimulate_main(str(tmp_path / "missing.mcap"), str(tmp_path / "x.mcap"), None)
+
+
+def test_recordings_that_cannot_be_rerun_as_they_were_are_refused(demo, tmp_path):
+    with SessionReader(demo) as r:
+        meta = dict(r.metadata())
+    changed = tmp_path / "changed.mcap"
+    with SessionRecorder.open(changed, {**meta, "protocol_hash": "0" * 64}):
+        pass
+    with pytest.raises(StudiesError, match="changed since"):
+        resimulate(changed, tmp_path / "out.mcap")
+    bare = tmp_path / "bare.mcap"
+    with SessionRecorder.open(bare, {"session_id": "x"}):
+        pass
+    with pytest.raises(StudiesError, match="only `dyad run` sessions"):
+        resimulate(bare, tmp_path / "out2.mcap")
