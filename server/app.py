@@ -18,8 +18,10 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
+from server import participant_routes as study_path
 from server.api_routes import router as api_router
 from server.auth import Authenticator, AuthError
+from server.dashboard_routes import router as dashboard_router
 from server.errors import (
     InvalidRequestError,
     QueueFullError,
@@ -69,6 +71,7 @@ def create_app(
         app.state.experimenter_token = token
         app.state.demo = None
         app.state.reviews = _review_registry(sessions, settings)  # recorded sessions, opened on demand
+        study_path.start(app, sessions, settings)  # participants who join through study links
         try:
             if demo_protocol is not None:
                 entry, participant_token = await asyncio.to_thread(
@@ -98,6 +101,8 @@ def create_app(
     app.include_router(api_router)
     app.include_router(viewer_router)
     app.include_router(review_router)
+    study_path.install(app)  # /study/{study}/...: link, consent, instructions, session, completion
+    app.include_router(dashboard_router)  # /dashboard and /api/studies
     return app
 
 

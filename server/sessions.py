@@ -11,6 +11,7 @@ Protocols are looked up by name in the optional `protocol_dir` first, then among
 
 from __future__ import annotations
 
+import dataclasses
 import secrets
 import threading
 import time
@@ -87,15 +88,19 @@ class SessionRegistry:
         protocol: str | None = None,
         participant: int = 0,
         paced: bool = False,
+        plan_options: dict | None = None,
     ) -> tuple[SessionEntry, str]:
         """Open a new session (world and viewer up, not stepping); returns it and its participant token.
 
         With `protocol`: participant `participant` (0 is P01) of the protocol compiled with `seed` (default:
         the protocol's); else free play in `scenario` (default katana_pick_place) with `seed` (default 0).
+        `plan_options` sets further fields of the study's `StudyPlan` (see server/study_records.py).
         """
         plan = None
         if protocol is not None:
             plan = self.plan(protocol, seed, participant, paced)
+            if plan_options:  # a participant who joined through a study link: their row, checkpoint, pages
+                plan = dataclasses.replace(plan, **plan_options)
             if scenario is not None and scenario != plan.protocol.scenario:
                 raise InvalidRequestError(
                     f"protocol {protocol!r} runs scenario {plan.protocol.scenario!r}, not {scenario!r}; "
@@ -196,6 +201,14 @@ class SessionRegistry:
             entry.token_hash = token_hash(token)
             self._by_token[entry.token_hash] = session_id
         return token
+
+    def forget(self, session_id: str) -> None:
+        """Drop a stopped session from the list (a withdrawn participant's: nothing of theirs is kept)."""
+        with self._lock:
+            entry = self._entries.get(session_id)
+            if entry is not None and not entry.live.alive:
+                del self._entries[session_id]
+                self._by_token.pop(entry.token_hash, None)
 
     def list(self) -> list[SessionEntry]:
         return sorted(self._entries.values(), key=lambda e: e.created_at)

@@ -35,6 +35,10 @@ class Settings(BaseSettings):
     input_queue_size: int = Field(256, ge=8, le=100_000)
     # A folder of the lab's own protocol files (*.toml), offered besides the built-in ones (and winning a clash).
     protocol_dir: Path | None = None
+    # Participants who join through a study link /study/{protocol}/join (docs/studies.md):
+    open_studies: list[str] | None = None  # the protocols open to study links; None: every protocol offered
+    slot_timeout_s: float = Field(1800.0, gt=0)  # a slot whose participant has not been seen this long is reclaimed
+    study_requests_per_minute: int = Field(60, ge=1, le=100_000)  # from one client address, on the study pages
 
     @model_validator(mode="after")
     def _default_database(self) -> Settings:

@@ -41,6 +41,14 @@ class StudyPlan:
     seed: int
     schedule: ParticipantSchedule
     paced: bool = False  # the participant starts each round ("Start the round")
+    # A participant who joined through a study link (server/study_participants.py): their own row,
+    participant_id: int | None = None
+    # the checkpoint their learner starts from (else the previous participant's, by code, as below),
+    start_from: Path | None = None
+    # with start_from, a resume: its world state too, and the schedule's episode to start at,
+    resume_at: int | None = None
+    # and where the viewer's panel sends them once every episode ran (the completion page).
+    finish_url: str | None = None
 
     @property
     def study_name(self) -> str:
@@ -87,20 +95,33 @@ class StudyRecords:
     # -- rows ---------------------------------------------------------------------------------------------
     def open_session(self, plan: StudyPlan) -> SessionRecord:
         """The study and participant rows (found or made) and a new session row, status `created`."""
-        db, p, ps = self.db, plan.protocol, plan.schedule
+        db, ps = self.db, plan.schedule
         with self._lock:  # two sessions of one study created at once must not make two study rows
-            study_id = self._find_study(plan)
-            if study_id is None:
-                study_id = db.create_study(plan.study_name, p.name, p.hash, p.version).id
-            person = next((r for r in db.list_participants(study_id) if r.code == ps.code), None)
+            study_id = self.ensure_study(plan)
+            if plan.participant_id is not None:
+                person = db.get_participant(plan.participant_id)
+            else:
+                person = next((r for r in db.list_participants(study_id) if r.code == ps.code), None)
             if person is None:
                 person = db.add_participant(study_id, ps.code, ps.role, group=ps.group)
-            row = db.create_session(person.id, plan.seed, p.hash)
+            row = db.create_session(person.id, plan.seed, plan.protocol.hash)
         self.recordings.mkdir(parents=True, exist_ok=True)
         self.checkpoints.mkdir(parents=True, exist_ok=True)
-        mcap = (self.recordings / f"{plan.study_name}_{ps.code}_s{row.id}.mcap").resolve()
-        ckpt = (self.checkpoints / f"{plan.study_name}_{ps.code}_s{row.id}.npz").resolve()
+        mcap = (self.recordings / f"{plan.study_name}_{person.code}_s{row.id}.mcap").resolve()
+        ckpt = self.checkpoint_path(plan.study_name, person.code, row.id)
         return SessionRecord(study_id, person.id, row.id, mcap, ckpt)
+
+    def ensure_study(self, plan: StudyPlan) -> int:
+        """The id of the plan's study row, made if missing."""
+        with self._lock:
+            study_id = self._find_study(plan)
+            if study_id is None:
+                p = plan.protocol
+                study_id = self.db.create_study(plan.study_name, p.name, p.hash, p.version).id
+            return study_id
+
+    def checkpoint_path(self, study_name: str, code: str, session_id: int) -> Path:
+        return (self.checkpoints / f"{study_name}_{code}_s{session_id}.npz").resolve()
 
     def mark(self, record: SessionRecord, status: str) -> None:
         """Move the session row on (no-op once final); `running` also stores the MCAP path."""
@@ -142,6 +163,11 @@ class StudyRecords:
         ps = plan.schedule
         rng = np.random.default_rng(np.random.SeedSequence(plan.seed, spawn_key=(ps.index, 8)))
         learner = make_learner(plan.protocol, rng)
+        if plan.start_from is not None:
+            learner.load_state_dict(Checkpoint.load(plan.start_from).learner)
+            if plan.resume_at is not None:
+                return learner, f"resumed at episode {plan.resume_at + 1} from {plan.start_from.name}"
+            return learner, f"carried over from {plan.start_from.name}"
         if ps.reset_learner:
             return learner, "new"
         previous = participant_code(ps.index - 1)

@@ -131,6 +131,8 @@ class StudyLiveSession(LiveSession):
                     plan.seed, self._episode_ended, self._on_tick,
                 )  # fmt: skip
                 self._session = session
+                if plan.resume_at is not None:
+                    self._resume(session)
                 if self._stop.is_set():
                     session.stop_requested.set()
                 session.run()
@@ -142,6 +144,17 @@ class StudyLiveSession(LiveSession):
         finally:
             self._mark("completed" if self.outcome == "completed" else "aborted")
             self._show_status()
+
+    def _resume(self, session) -> None:
+        """Pick up where a checkpoint left off (a participant back after their session ended): its world
+        state, at the schedule's episode `resume_at`; the learner's state came with `make_learner`."""
+        from studies.checkpoint import Checkpoint
+
+        self.world.set_state(Checkpoint.load(self.plan.start_from).world)
+        session.cursor = self.plan.resume_at
+        session._obs = self.world._observe()  # where a continuing episode picks up (the Session's own slot)
+        self._log.scene()  # a new recording needs the scene, which the Session writes only at a first reset
+        self._publish()
 
     def _on_tick(self, world, status: str) -> None:
         """After every control step (the Session's thread): counters, pause, 30 Hz frames, the panel."""
@@ -237,6 +250,8 @@ class StudyLiveSession(LiveSession):
             words = f"The robot: {self.robot_status}" if self.robot_status else ""
         else:
             words = STATE_WORDS.get(self.state, "")
+        if self.state == "finished" and self.plan.finish_url:  # a participant who joined through a study link
+            words += f"\n\n**[Continue to the completion page]({self.plan.finish_url})**"
         return f"{head}\n\n{words}"
 
     def _extra_status(self) -> dict[str, Any]:

@@ -22,6 +22,7 @@ from sqlalchemy.orm import Session
 from studies.errors import StorageError
 from studies.storage_models import (
     ANNOTATION_KINDS,
+    ENROLLMENT_STATES,
     PARTICIPANT_ROLES,
     PARTICIPANT_STATUSES,
     SCHEMA_VERSION,
@@ -31,6 +32,7 @@ from studies.storage_models import (
     Assignment,
     Base,
     ConsentRecord,
+    Enrollment,
     Episode,
     Participant,
     SchemaInfo,
@@ -227,6 +229,40 @@ class Database:
         with self._session() as s:
             stmt = select(Assignment).where(Assignment.study_id == study_id).order_by(Assignment.id)
             return list(s.scalars(stmt))
+
+    # --- enrollments (participants who joined through a study link) -------------------------------
+
+    def add_enrollment(
+        self, study_id: int, participant_id: int, slot: int, token_hash: str, at: dt.datetime | None = None
+    ) -> Enrollment:
+        """Durably (written with the consent it follows): who holds which slot, and their token's hash."""
+        at = at or utc_now()
+        row = Enrollment(
+            study_id=study_id, participant_id=participant_id, slot=slot, token_hash=token_hash,
+            created_at=at, last_seen_at=at,
+        )  # fmt: skip
+        return self._add(row, durable=True)
+
+    def enrollment_of_token(self, token_hash: str) -> Enrollment | None:
+        with self._session() as s:
+            return s.scalars(select(Enrollment).where(Enrollment.token_hash == token_hash)).first()
+
+    def enrollments_of(self, study_id: int) -> list[Enrollment]:
+        with self._session() as s:
+            stmt = select(Enrollment).where(Enrollment.study_id == study_id).order_by(Enrollment.id)
+            return list(s.scalars(stmt))
+
+    def update_enrollment(self, enrollment_id: int, durable: bool = False, **values: Any) -> Enrollment:
+        """Set columns of an enrollment (state, token_hash, last_seen_at, completion_code, completed_at)."""
+        if "state" in values:
+            _check(values["state"], ENROLLMENT_STATES, "enrollment state")
+        with self._session(durable) as s:
+            row = self._get(s, Enrollment, enrollment_id)
+            for key, value in values.items():
+                if key not in ("state", "token_hash", "last_seen_at", "completion_code", "completed_at"):
+                    raise StorageError(f"enrollment has no settable column {key!r}")
+                setattr(row, key, value)
+        return row
 
     # --- sessions and episodes -------------------------------------------------------------------
 

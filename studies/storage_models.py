@@ -20,9 +20,10 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-SCHEMA_VERSION = 2  # 2: annotations (review)
+SCHEMA_VERSION = 2  # 2: enrollments (participants who joined through a study link)
 PARTICIPANT_ROLES = ("training", "test")
 PARTICIPANT_STATUSES = ("enrolled", "consented", "active", "completed", "withdrawn")
+ENROLLMENT_STATES = ("consented", "running", "completed", "abandoned")  # see server/study_participants.py
 SESSION_STATUSES = ("created", "running", "paused", "completed", "aborted", "recovered")
 SESSION_TRANSITIONS: dict[str, tuple[str, ...]] = {  # status -> statuses it may move to
     "created": ("running", "aborted", "recovered"),
@@ -149,6 +150,26 @@ class Assignment(Base):
     participant_id: Mapped[int | None] = mapped_column(ForeignKey("participants.id", ondelete="CASCADE"), index=True)
     decision: Mapped[dict[str, Any]] = mapped_column(JSON)
     at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)
+
+
+class Enrollment(Base):
+    """A participant who joined through a study link: their slot of the schedule, their access token's hash,
+    when they were last seen (abandoned slots are reclaimed after a timeout) and their completion code."""
+
+    __tablename__ = "enrollments"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participants.id", ondelete="CASCADE"), unique=True, index=True
+    )
+    slot: Mapped[int]  # the participant's index in the compiled schedule (0 is P01's slot)
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True, index=True)  # sha256 hex of the token
+    state: Mapped[str] = mapped_column(String(16), default="consented")  # ENROLLMENT_STATES
+    completion_code: Mapped[str | None] = mapped_column(String(32))
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)
+    last_seen_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)
+    completed_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
 
 
 ANNOTATION_KINDS = ("bookmark", "interval")

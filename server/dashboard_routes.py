@@ -1,0 +1,204 @@
+"""The experimenter's dashboard: its page (`/dashboard`) and the JSON it polls under /api/studies (docs/studies.md).
+
+Every /api route here needs the experimenter's token, as the sessions API does; the page itself holds
+no data and asks for the token. Studies are the database's study rows (a protocol at a seed and hash);
+live sessions, and starting, pausing and stopping them, are the sessions API's (`/api/sessions`).
+"""
+
+from __future__ import annotations
+
+import inspect
+import io
+import zipfile
+from pathlib import Path as FilePath
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Path, Request
+from fastapi.responses import FileResponse, HTMLResponse, Response
+from sqlalchemy import select
+from sqlalchemy.orm import Session as OrmSession
+
+from server.deps import Experimenter
+from server.study_participants import StudyPathError, recording_closed
+from studies.storage_models import Study
+from web.pages import asset, render
+
+router = APIRouter(tags=["dashboard"])
+StudyId = Annotated[int, Path(ge=1, le=2**31 - 1, description="the study's database id")]
+RowId = Annotated[int, Path(ge=1, le=2**31 - 1)]
+FINAL = ("completed", "aborted", "recovered")
+
+
+def _records(request: Request):
+    records = request.app.state.registry.records
+    if records is None:
+        raise StudyPathError(503, "this studio has no data folder for studies")
+    return records
+
+
+def _study(request: Request, study_id: int) -> Study:
+    db = _records(request).db
+    with OrmSession(db.engine) as s:
+        row = s.get(Study, study_id)
+    if row is None:
+        raise StudyPathError(404, f"no study {study_id}; GET /api/studies lists them")
+    return row
+
+
+@router.get("/dashboard", response_class=HTMLResponse, include_in_schema=False)
+def dashboard_page() -> HTMLResponse:
+    return HTMLResponse(render("dashboard.html"), headers={"Cache-Control": "no-store", "X-Frame-Options": "DENY"})
+
+
+@router.get("/static/study/{name}", include_in_schema=False)
+def static_file(name: str) -> Response:
+    found = asset(name)
+    if found is None:
+        raise StudyPathError(404, f"no file {name!r}")
+    return Response(found[0], media_type=found[1], headers={"Cache-Control": "max-age=300"})
+
+
+@router.get("/api/studies")
+def list_studies(request: Request, who: Experimenter) -> list[dict[str, Any]]:
+    """Every study in the database: its protocol, counts, and its participant link if it is open here."""
+    db = _records(request).db
+    registry, settings = request.app.state.registry, request.app.state.settings
+    with OrmSession(db.engine) as s:
+        rows = list(s.scalars(select(Study).order_by(Study.id)))
+    offered = registry.protocols()
+    out = []
+    for st in rows:
+        people = db.list_participants(st.id)
+        sessions = db.list_sessions(st.id)
+        listed = settings.open_studies is None or st.protocol_name in settings.open_studies
+        open_ = st.protocol_name in offered and listed
+        out.append(
+            {
+                "id": st.id, "name": st.name, "protocol": st.protocol_name, "protocol_version": st.protocol_version,
+                "protocol_hash": st.protocol_hash, "created_at": st.created_at.isoformat(),
+                "participants": _count(p.status for p in people), "sessions": _count(r.status for r in sessions),
+                "join_path": f"/study/{st.protocol_name}/join" if open_ else None,
+            }
+        )  # fmt: skip
+    return out
+
+
+def _count(values) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for v in values:
+        out[v] = out.get(v, 0) + 1
+    return out
+
+
+@router.get("/api/studies/{study_id}/participants")
+def participants(request: Request, who: Experimenter, study_id: StudyId) -> list[dict[str, Any]]:
+    db = _records(request).db
+    _study(request, study_id)
+    enrollments = {e.participant_id: e for e in db.enrollments_of(study_id)}
+    sessions = db.list_sessions(study_id)
+    out = []
+    for p in db.list_participants(study_id):
+        e = enrollments.get(p.id)
+        consents = db.consents_of(p.id)
+        out.append(
+            {
+                "id": p.id, "code": p.code, "role": p.role, "group": p.group, "status": p.status,
+                "prolific_pid": p.prolific_pid, "study_id_ext": p.study_id_ext, "session_id_ext": p.session_id_ext,
+                "consent_version": consents[-1].consent_version if consents else None,
+                "consented_at": consents[-1].accepted_at.isoformat() if consents else None,
+                "slot": e.slot if e else None, "enrollment": e.state if e else None,
+                "last_seen_at": e.last_seen_at.isoformat() if e else None,
+                "sessions": [
+                    {"id": r.id, "status": r.status, "recording": recording_closed(r.mcap_path)}
+                    for r in sessions if r.participant_id == p.id
+                ],
+            }
+        )  # fmt: skip
+    return out
+
+
+@router.get("/api/studies/{study_id}/curves")
+def curves(request: Request, who: Experimenter, study_id: StudyId) -> list[dict[str, Any]]:
+    """Reward per episode of every session of the study, in schedule order: the dashboard's learning curves."""
+    db = _records(request).db
+    _study(request, study_id)
+    codes = {p.id: p.code for p in db.list_participants(study_id)}
+    out = []
+    for r in db.list_sessions(study_id):
+        episodes = db.episodes_of(r.id)
+        out.append(
+            {
+                "session": r.id, "participant": codes.get(r.participant_id), "status": r.status,
+                "episodes": [
+                    {"index": e.index, "phase": e.phase, "reward": e.reward, "success": e.success, "outcome": e.outcome}
+                    for e in episodes
+                ],
+            }
+        )  # fmt: skip
+    return out
+
+
+@router.get("/api/studies/{study_id}/assignments")
+def assignments(request: Request, who: Experimenter, study_id: StudyId) -> list[dict[str, Any]]:
+    """Every assignment decision of the study, oldest first."""
+    _study(request, study_id)
+    rows = _records(request).db.assignments_of(study_id)
+    return [{"id": a.id, "at": a.at.isoformat(), "participant_id": a.participant_id, **a.decision} for a in rows]
+
+
+@router.get("/api/studies/{study_id}/sessions/{session_id}/recording", response_class=FileResponse)
+def recording(request: Request, who: Experimenter, study_id: StudyId, session_id: RowId):
+    """The session's MCAP file, once the session has ended and the file is closed."""
+    db = _records(request).db
+    _study(request, study_id)
+    row = next((r for r in db.list_sessions(study_id) if r.id == session_id), None)
+    if row is None:
+        raise StudyPathError(404, f"study {study_id} has no session {session_id}")
+    if row.status not in FINAL or not recording_closed(row.mcap_path):
+        raise StudyPathError(409, f"session {session_id} is {row.status}: its recording is not closed yet")
+    path = FilePath(row.mcap_path)
+    return FileResponse(path, media_type="application/octet-stream", filename=path.name)
+
+
+@router.delete("/api/studies/{study_id}/participants/{participant_id}")
+def withdraw_participant(request: Request, who: Experimenter, study_id: StudyId, participant_id: RowId):
+    """Withdraw a participant for them: every row and file of theirs is deleted."""
+    study = _study(request, study_id)
+    db = _records(request).db
+    if not any(p.id == participant_id for p in db.list_participants(study_id)):
+        raise StudyPathError(404, f"study {study_id} has no participant {participant_id}")
+    deleted = request.app.state.study_participants.withdraw(study.name, participant_id)
+    return {"withdrawn": True, "deleted": deleted}
+
+
+def _build_report(request: Request, study_id: int) -> FilePath:
+    try:
+        from studies.report import build_report
+    except ImportError as exc:
+        raise StudyPathError(503, f"report not available: this studio has no report builder ({exc})") from exc
+    records = _records(request)
+    out = records.data_dir / "reports" / f"study{study_id}"
+    if "study" in inspect.signature(build_report).parameters:
+        return FilePath(build_report(records.data_dir, out, study=study_id))
+    return FilePath(build_report(records.data_dir, out))
+
+
+@router.get("/api/studies/{study_id}/report", response_class=FileResponse)
+def report(request: Request, who: Experimenter, study_id: StudyId):
+    """Build the study's report (`dyad report`) and return its report.html."""
+    _study(request, study_id)
+    return FileResponse(_build_report(request, study_id), media_type="text/html")
+
+
+@router.get("/api/studies/{study_id}/report.zip")
+def report_zip(request: Request, who: Experimenter, study_id: StudyId) -> Response:
+    """The whole report folder (report.html, figures, CSV) as one zip file."""
+    _study(request, study_id)
+    folder = _build_report(request, study_id).parent
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for f in sorted(folder.rglob("*")):
+            if f.is_file():
+                z.write(f, f.relative_to(folder))
+    headers = {"Content-Disposition": f'attachment; filename="study{study_id}_report.zip"'}
+    return Response(buf.getvalue(), media_type="application/zip", headers=headers)

@@ -1,0 +1,229 @@
+"""The participant's path through a study, as pages and small JSON calls under /study/{study}/ (docs/studies.md).
+
+`{study}` is the protocol's name. The participant's access token travels in an HttpOnly cookie (scoped
+to the study's path) or as `?token=`; pages that need it answer 401 without it. Every request here is
+rate limited per client address (`Settings.study_requests_per_minute`): a flood gets 429.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections import deque
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Depends, FastAPI, Path, Query, Request
+from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
+from pydantic import BaseModel, ConfigDict, Field
+
+from server.auth import new_participant_token, token_hash
+from server.study_participants import StudyInfo, StudyParticipants, StudyPathError
+from web.pages import Markup, notice, paragraphs, render
+
+COOKIE = "dyad_study"
+Ident = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")]  # Prolific ids are 24 hex digits
+StudyName = Annotated[str, Path(pattern=r"^[a-z0-9][a-z0-9_-]{0,63}$", description="the study's protocol name")]
+_PAGE = {"Cache-Control": "no-store", "Referrer-Policy": "no-referrer", "X-Frame-Options": "DENY"}
+
+
+class RateLimit:
+    """At most `per_minute` requests a minute from one client address (a sliding window)."""
+
+    def __init__(self, per_minute: int):
+        self.per_minute = per_minute
+        self._seen: dict[str, deque] = {}
+        self._lock = threading.Lock()
+
+    def __call__(self, request: Request) -> None:
+        host = request.client.host if request.client else "?"
+        now = time.monotonic()
+        with self._lock:
+            if len(self._seen) > 10_000:  # forget idle addresses
+                self._seen = {h: q for h, q in self._seen.items() if q and now - q[-1] < 60}
+            q = self._seen.setdefault(host, deque())
+            while q and now - q[0] > 60:
+                q.popleft()
+            if len(q) >= self.per_minute:
+                raise StudyPathError(429, "too many requests from your address; wait a minute", 60)
+            q.append(now)
+
+
+def _limit(request: Request) -> None:
+    request.app.state.study_rate_limit(request)
+
+
+router = APIRouter(prefix="/study/{study}", include_in_schema=True, tags=["study path"], dependencies=[Depends(_limit)])
+
+
+def service(request: Request) -> StudyParticipants:
+    return request.app.state.study_participants
+
+
+Service = Annotated[StudyParticipants, Depends(service)]
+
+
+def js(value) -> Markup:
+    return Markup(json.dumps(value).replace("<", "\\u003c"))
+
+
+def _token(request: Request) -> str | None:
+    return request.query_params.get("token") or request.cookies.get(COOKIE)
+
+
+def _with_cookie(response: Response, request: Request, study: str, token: str) -> Response:
+    response.set_cookie(
+        COOKIE, token, path=f"/study/{study}", httponly=True, samesite="lax", secure=request.url.scheme == "https",
+        max_age=60 * 60 * 24 * 30,
+    )  # fmt: skip
+    return response
+
+
+def _step(study: str, state: str) -> str:
+    return {"consented": "instructions", "running": "session", "completed": "complete"}[state]
+
+
+@router.get("/join", response_class=HTMLResponse, summary="The study link: the consent page, or back to your step")
+def join(
+    request: Request,
+    study: StudyName,
+    studies: Service,
+    PROLIFIC_PID: Annotated[Ident | None, Query()] = None,  # noqa: N803 (Prolific's own parameter names)
+    STUDY_ID: Annotated[Ident | None, Query()] = None,  # noqa: N803
+    SESSION_ID: Annotated[Ident | None, Query()] = None,  # noqa: N803
+):
+    info = studies.study(study)
+    token = request.cookies.get(COOKIE)
+    if token:
+        try:
+            e = studies.enrollment(info, token)
+            return RedirectResponse(f"/study/{study}/{_step(study, e.state)}", 303, headers=_PAGE)
+        except StudyPathError:
+            pass  # a stale cookie: start again
+    if PROLIFIC_PID is not None:  # the same person again from the platform, without their cookie
+        e = _by_prolific_id(studies, info, PROLIFIC_PID)
+        if e is not None:
+            token = new_participant_token()
+            studies.records.db.update_enrollment(e.id, token_hash=token_hash(token))
+            redirect = RedirectResponse(f"/study/{study}/{_step(study, e.state)}", 303, headers=_PAGE)
+            return _with_cookie(redirect, request, study, token)
+    p = info.plan.protocol
+    ids = {"PROLIFIC_PID": PROLIFIC_PID, "STUDY_ID": STUDY_ID, "SESSION_ID": SESSION_ID}
+    page = render(
+        "consent.html", title=p.description or p.name, version=p.consent.version, text=paragraphs(p.consent.text),
+        study_json=js(study), ids_json=js({k: v for k, v in ids.items() if v is not None}),
+        version_json=js(p.consent.version), hash_json=js(p.consent.text_hash),
+    )  # fmt: skip
+    return HTMLResponse(page, headers=_PAGE)
+
+
+def _by_prolific_id(studies: StudyParticipants, info: StudyInfo, pid: str):
+    db = studies.records.db
+    study_id = studies.records.ensure_study(info.plan)
+    people = {p.id: p for p in db.list_participants(study_id) if p.prolific_pid == pid}
+    found = [e for e in db.enrollments_of(study_id) if e.participant_id in people and e.state != "abandoned"]
+    return found[-1] if found else None
+
+
+class ConsentIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    accept: Literal[True]
+    version: str = Field(min_length=1, max_length=64)
+    text_hash: str = Field(pattern=r"^[0-9a-f]{64}$")
+    PROLIFIC_PID: Ident | None = None
+    STUDY_ID: Ident | None = None
+    SESSION_ID: Ident | None = None
+
+
+@router.post("/consent", summary="Accept the consent text shown: assigns a slot, stores the consent record")
+def consent(request: Request, study: StudyName, studies: Service, body: ConsentIn):
+    info = studies.study(study)
+    ids = {"PROLIFIC_PID": body.PROLIFIC_PID, "STUDY_ID": body.STUDY_ID, "SESSION_ID": body.SESSION_ID}
+    token, _ = studies.consent(info, body.version, body.text_hash, ids)
+    response = JSONResponse({"next": f"/study/{study}/instructions"}, status_code=201)
+    return _with_cookie(response, request, study, token)
+
+
+@router.get("/instructions", response_class=HTMLResponse, summary="The protocol's instructions")
+def instructions(request: Request, study: StudyName, studies: Service):
+    info = studies.study(study)
+    e = studies.enrollment(info, _token(request))
+    p = info.plan.protocol
+    code = studies.records.db.get_participant(e.participant_id).code
+    page = render("instructions.html", title=p.description or p.name, code=code, text=paragraphs(p.instructions),
+                  study_json=js(study))  # fmt: skip
+    return HTMLResponse(page, headers=_PAGE)
+
+
+@router.post("/session", summary="Open (or return to) the participant's live session; its viewer path")
+def open_session(request: Request, study: StudyName, studies: Service):
+    info = studies.study(study)
+    e = studies.enrollment(info, _token(request))
+    return {"viewer": studies.open_session(info, e, f"/study/{study}/complete")}
+
+
+@router.get("/session", summary="Back to the live session (resumed from the last checkpoint if it ended)")
+def session(request: Request, study: StudyName, studies: Service):
+    info = studies.study(study)
+    e = studies.enrollment(info, _token(request))
+    if e.state == "consented":
+        return RedirectResponse(f"/study/{study}/instructions", 303, headers=_PAGE)
+    if e.state == "completed":
+        return RedirectResponse(f"/study/{study}/complete", 303, headers=_PAGE)
+    return RedirectResponse(studies.open_session(info, e, f"/study/{study}/complete"), 303, headers=_PAGE)
+
+
+@router.get("/complete", response_class=HTMLResponse, summary="The completion page (the code, once saved)")
+def complete(request: Request, study: StudyName, studies: Service):
+    info = studies.study(study)
+    e = studies.enrollment(info, _token(request))
+    p = info.plan.protocol
+    code = studies.records.db.get_participant(e.participant_id).code
+    page = render("complete.html", title=p.description or p.name, code=code, study=study, study_json=js(study))
+    return HTMLResponse(page, headers=_PAGE)
+
+
+@router.get("/status", summary="The participant's progress; `completion_code` once their data is committed")
+def status(request: Request, study: StudyName, studies: Service):
+    info = studies.study(study)
+    return studies.progress(studies.enrollment(info, _token(request)))
+
+
+class WithdrawIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    confirm: Literal[True]
+
+
+@router.post("/withdraw", summary="Withdraw: delete every row and file of the participant")
+def withdraw(request: Request, study: StudyName, studies: Service, body: WithdrawIn):
+    info = studies.study(study)
+    e = studies.enrollment(info, _token(request))
+    deleted = studies.withdraw(info.plan.study_name, e.participant_id)
+    response = JSONResponse({"withdrawn": True, "deleted": deleted, "next": f"/study/{study}/withdrawn"})
+    response.delete_cookie(COOKIE, path=f"/study/{study}")
+    return response
+
+
+@router.get("/withdrawn", response_class=HTMLResponse, summary="After a withdrawal")
+def withdrawn(study: StudyName):
+    message = "You have withdrawn from the study. Everything recorded about you has been deleted."
+    return HTMLResponse(notice("Withdrawn", message, study), headers=_PAGE)
+
+
+def start(app: FastAPI, registry, settings) -> None:
+    """At startup (the app's lifespan): the service behind these routes and its rate limit."""
+    app.state.study_participants = StudyParticipants(registry, registry.records, settings)
+    app.state.study_rate_limit = RateLimit(settings.study_requests_per_minute)
+
+
+def install(app: FastAPI) -> None:
+    """Add the study path to the app: its router and its error pages (JSON, or a page for a browser)."""
+    app.include_router(router)
+
+    @app.exception_handler(StudyPathError)
+    async def _(request: Request, exc: StudyPathError):
+        headers = {"Retry-After": str(exc.retry_after)} if exc.retry_after else {}
+        if request.method == "GET" and "text/html" in request.headers.get("accept", ""):
+            return HTMLResponse(notice("Sorry", exc.detail), status_code=exc.status, headers={**_PAGE, **headers})
+        return JSONResponse({"detail": exc.detail}, status_code=exc.status, headers=headers)

@@ -1,0 +1,279 @@
+"""StudyParticipants: people who join a study through its link, from consent to the completion code.
+
+The path (docs/studies.md): the link shows the protocol's versioned consent text; accepting it assigns a
+slot (`server.assignment`, every decision logged), makes the participant's rows (participant with the
+Prolific ids, the consent record and the enrollment, both written durably) and hands the browser an
+access token (a cookie; only its SHA-256 is stored). Then the instructions, then the live session (a
+paced study session of the participant's slot, `StudyLiveSession`), then the completion page, whose
+code is issued only once the session's row is `completed`, which the session marks after its MCAP file
+is closed, and the file's footer is there on disk.
+
+Coming back: while the live session is open, the same one (a reload of the viewer needs nothing from
+here); once it has ended (a restart of the studio, a stop), a new live session resumes from the last
+checkpoint: its world state, its learner state, and the episode it was at (one cut short by the stop is
+run again). Withdrawal stops the live session and deletes the participant's rows (cascading to consent,
+enrollment, sessions, episodes, assignments), their MCAP files and checkpoints.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import logging
+import secrets
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from server.assignment import SlotUse, choose_slot
+from server.auth import new_participant_token, token_hash
+from server.errors import ServerError
+from server.sessions import SessionRegistry
+from server.study_records import StudyPlan, StudyRecords
+
+log = logging.getLogger(__name__)
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+SEEN_EVERY = 5.0  # [s] between writes of an enrollment's last_seen_at
+
+
+class StudyPathError(ServerError):
+    """A participant's request the study cannot serve; carries the HTTP status."""
+
+    def __init__(self, status: int, detail: str, retry_after: int | None = None):
+        super().__init__(detail)
+        self.status, self.detail, self.retry_after = status, detail, retry_after
+
+
+@dataclass(frozen=True)
+class StudyInfo:
+    name: str  # the protocol's name: the study's public id in links
+    plan: StudyPlan  # slot 0's plan (protocol, seed); `schedules` has every slot
+    schedules: tuple
+
+
+def utc_now() -> dt.datetime:
+    return dt.datetime.now(dt.UTC)
+
+
+def recording_closed(path: str | Path | None) -> bool:
+    """The MCAP file exists and ends with the magic its writer puts there when it closes it."""
+    if not path or not Path(path).is_file():
+        return False
+    with open(path, "rb") as f:
+        f.seek(0, 2)
+        if f.tell() < 2 * len(MCAP_MAGIC):
+            return False
+        f.seek(-len(MCAP_MAGIC), 2)
+        return f.read() == MCAP_MAGIC
+
+
+class StudyParticipants:
+    def __init__(self, registry: SessionRegistry, records: StudyRecords, settings, clock=utc_now):
+        self.registry, self.records, self.settings, self.clock = registry, records, settings, clock
+        self._live: dict[int, tuple[str, str]] = {}  # enrollment id -> (live session id, its token)
+        self._lock = threading.RLock()
+
+    # -- the study ----------------------------------------------------------------------------------------
+    def study(self, name: str) -> StudyInfo:
+        from studies.schedule import compile_schedule
+
+        if self.records is None:
+            raise StudyPathError(503, "this studio has no data folder for studies")
+        open_ = self.settings.open_studies
+        if (open_ is not None and name not in open_) or name not in self.registry.protocols():
+            raise StudyPathError(404, f"no study {name!r} is open here")
+        plan = self.registry.plan(name, None, 0)
+        return StudyInfo(name, plan, compile_schedule(plan.protocol, plan.seed).participants)
+
+    # -- consent and assignment ---------------------------------------------------------------------------
+    def consent(self, info: StudyInfo, version: str, text_hash: str, ids: dict[str, str | None]) -> tuple[str, Any]:
+        """Record an accepted consent; returns (access token, enrollment). 409 if the text changed or full."""
+        consent = info.plan.protocol.consent
+        if version != consent.version or text_hash != consent.text_hash:
+            raise StudyPathError(409, f"the consent text has changed (now version {consent.version}); reload the page")
+        db = self.records.db
+        with self._lock:
+            study_id = self.records.ensure_study(info.plan)
+            decision = self._decide(info, study_id)
+            if decision.slot is None:
+                db.log_assignment(study_id, decision.to_dict())
+                if decision.reason == "full":
+                    raise StudyPathError(409, "this study has all the participants it needs; thank you")
+                raise StudyPathError(503, "every place is taken just now; please try again in a few minutes", 60)
+            slot = info.schedules[decision.slot]
+            taken = {p.code for p in db.list_participants(study_id)}
+            code = next(c for k in range(1, 10_000) if (c := slot.code if k == 1 else f"{slot.code}.{k}") not in taken)
+            person = db.add_participant(
+                study_id, code, slot.role, group=slot.group, prolific_pid=ids.get("PROLIFIC_PID"),
+                study_id_ext=ids.get("STUDY_ID"), session_id_ext=ids.get("SESSION_ID"),
+            )  # fmt: skip
+            db.record_consent(person.id, consent.version, consent.text_hash)
+            token = new_participant_token()
+            enrollment = db.add_enrollment(study_id, person.id, slot.index, token_hash(token), self.clock())
+            db.log_assignment(study_id, decision.to_dict(), person.id)
+        return token, enrollment
+
+    def _decide(self, info: StudyInfo, study_id: int):
+        db = self.records.db
+        rows = db.enrollments_of(study_id)
+        uses = [SlotUse(e.id, e.slot, e.state, e.last_seen_at, self._alive(e.id)) for e in rows]
+        sequential = info.plan.protocol.learner.carry_across_participants
+        decision = choose_slot(info.schedules, uses, self.clock(), self.settings.slot_timeout_s, sequential)
+        for e in rows:
+            if e.id in decision.reclaimed:
+                db.update_enrollment(e.id, state="abandoned")
+                db.log_assignment(study_id, {"kind": "reclaim", "slot": e.slot, "enrollment": e.id}, e.participant_id)
+        return decision
+
+    # -- who is asking ------------------------------------------------------------------------------------
+    def enrollment(self, info: StudyInfo, token: str | None):
+        if not token:
+            raise StudyPathError(401, "open the study through its link first (no participant cookie or token)")
+        e = self.records.db.enrollment_of_token(token_hash(token))
+        if e is None:
+            raise StudyPathError(401, "unknown participant token: open the study through its link again")
+        if e.study_id != self.records.ensure_study(info.plan):
+            raise StudyPathError(403, "this token belongs to another study")
+        if e.state == "abandoned":
+            raise StudyPathError(410, "your place in this study has expired after a long absence")
+        now = self.clock()
+        if (now - e.last_seen_at).total_seconds() > SEEN_EVERY:
+            e = self.records.db.update_enrollment(e.id, last_seen_at=now)
+        return e
+
+    # -- the live session ---------------------------------------------------------------------------------
+    def _alive(self, enrollment_id: int) -> bool:
+        held = self._live.get(enrollment_id)
+        if held is None:
+            return False
+        try:
+            return self.registry.get(held[0]).live.alive
+        except KeyError:
+            return False
+
+    def live_of(self, enrollment_id: int):
+        held = self._live.get(enrollment_id)
+        return None if held is None or not self._alive(enrollment_id) else self.registry.get(held[0])
+
+    def open_session(self, info: StudyInfo, e, finish_url: str) -> str:
+        """The viewer path of the participant's live session: the open one, or a new one (resumed)."""
+        with self._lock:
+            if self._alive(e.id):
+                sid, token = self._live[e.id]
+                return f"/s/{sid}?token={token}"
+            if e.state == "completed" or self._latest_session(e, "completed") is not None:
+                raise StudyPathError(409, "your session is complete: see the completion page")
+            options: dict[str, Any] = {"participant_id": e.participant_id, "finish_url": finish_url}
+            options.update(self._start_point(info, e))
+            entry, token = self.registry.create(
+                protocol=info.name, participant=e.slot, paced=True, plan_options=options
+            )
+            entry.live.start()
+            self._live[e.id] = (entry.id, token)
+            if e.state != "running":
+                self.records.db.update_enrollment(e.id, state="running")
+            return f"/s/{entry.id}?token={token}"
+
+    def _start_point(self, info: StudyInfo, e) -> dict[str, Any]:
+        """Resume from this participant's last checkpoint, or start their slot (learner carried over)."""
+        db, name = self.records.db, info.plan.study_name
+        person = db.get_participant(e.participant_id)
+        for row in sorted(self._sessions_of(e), key=lambda r: r.id, reverse=True):
+            path = self.records.checkpoint_path(name, person.code, row.id)
+            if not path.exists():
+                continue
+            from studies.checkpoint import Checkpoint
+
+            cursor = Checkpoint.load(path).cursor
+            episodes = db.episodes_of(row.id)
+            if episodes and episodes[-1].outcome == "stopped" and episodes[-1].index == cursor - 1:
+                cursor -= 1  # the episode a stop cut short runs again
+            return {"start_from": path, "resume_at": cursor}
+        slot = info.schedules[e.slot]
+        if slot.reset_learner:
+            return {}
+        before = [x for x in db.enrollments_of(e.study_id) if x.slot == e.slot - 1]
+        found = []
+        for x in before:
+            code = db.get_participant(x.participant_id).code
+            for row in self._sessions_of(x):
+                path = self.records.checkpoint_path(name, code, row.id)
+                if path.exists():
+                    found.append(((row.status == "completed", row.id), path))
+        return {"start_from": max(found)[1]} if found else {}  # else the studio's default: by code
+
+    def _sessions_of(self, e) -> list:
+        return [r for r in self.records.db.list_sessions(e.study_id) if r.participant_id == e.participant_id]
+
+    def _latest_session(self, e, status: str):
+        rows = [r for r in self._sessions_of(e) if r.status == status]
+        return rows[-1] if rows else None
+
+    # -- completion ---------------------------------------------------------------------------------------
+    def progress(self, e) -> dict[str, Any]:
+        """Where the participant is; the completion code once their data is durably committed."""
+        db = self.records.db
+        if e.state != "completed":
+            row = self._latest_session(e, "completed")
+            if row is not None and recording_closed(row.mcap_path):
+                code = secrets.token_hex(4).upper()
+                e = db.update_enrollment(e.id, durable=True, state="completed", completion_code=code,
+                                         completed_at=self.clock())  # fmt: skip
+                db.set_participant_status(e.participant_id, "completed")
+                self._stop_live(e.id)
+        live = self.live_of(e.id)
+        status = live.live.status() if live is not None else None
+        study = (status or {}).get("study", {})
+        return {
+            "state": e.state,
+            "completion_code": e.completion_code if e.state == "completed" else None,
+            "live": None if status is None else {"state": status["state"], "episode": study.get("episode"),
+                                                 "episodes": study.get("episodes")},
+        }  # fmt: skip
+
+    # -- withdrawal ---------------------------------------------------------------------------------------
+    def withdraw(self, study_name: str, participant_id: int) -> dict[str, int]:
+        """Delete every row and file of the participant; their live sessions are stopped first."""
+        db = self.records.db
+        with self._lock:
+            for enrollment_id in [k for k, v in self._live.items() if self._owner(v[0]) == participant_id]:
+                self._live.pop(enrollment_id, None)
+            for entry in self.registry.list():
+                if self._owner(entry.id) == participant_id:
+                    entry.live.stop()
+                    self.registry.forget(entry.id)
+            person = db.get_participant(participant_id)
+            sessions = [r for r in db.list_sessions(person.study_id) if r.participant_id == participant_id]
+            files = [self.records.checkpoint_path(study_name, person.code, r.id) for r in sessions]
+            files += [f.with_suffix(".tmp") for f in files]
+            files += [Path(p) for p in db.delete_participant(person.id)]
+            files += [Path(r.mcap_path) for r in sessions if r.mcap_path]
+            removed = 0
+            for f in dict.fromkeys(files):
+                if f.exists():
+                    f.unlink()
+                    removed += 1
+        log.info("participant %s of %s withdrawn: %d sessions, %d files deleted", person.code, study_name,
+                 len(sessions), removed)  # fmt: skip
+        return {"sessions": len(sessions), "files": removed}
+
+    def _owner(self, live_id: str) -> int | None:
+        """The database participant of a live study session (None for free play or an unknown id)."""
+        try:
+            record = getattr(self.registry.get(live_id).live, "record", None)
+        except KeyError:
+            return None
+        return None if record is None else record.participant_id
+
+    def _stop_live(self, enrollment_id: int) -> None:
+        held = self._live.pop(enrollment_id, None)
+        if held is not None and self._alive_id(held[0]):
+            entry = self.registry.get(held[0])
+            threading.Thread(target=entry.live.stop, name=f"stop-{entry.id}", daemon=True).start()
+
+    def _alive_id(self, live_id: str) -> bool:
+        try:
+            return self.registry.get(live_id).live.alive
+        except KeyError:
+            return False
