@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import json
+import tempfile
 import time
 
 import pytest
@@ -25,8 +26,10 @@ EXP = {"Authorization": f"Bearer {TOKEN}"}
 
 
 # Built at import for schemathesis, which reads the schema at collection; building starts nothing (the
-# lifespan, entered by the `client` fixture, does), and with a configured token the data folder is unused.
-APP = create_app(Settings(experimenter_token=TOKEN, data_dir="unused-data", viser_port_start=8610, max_live_sessions=3))
+# lifespan, entered by the `client` fixture, does). Routes the fuzzer reaches may open the database, so the
+# data folder is a fresh temporary one, never the working directory.
+DATA_DIR = tempfile.mkdtemp(prefix="dyad-api-tests-")
+APP = create_app(Settings(experimenter_token=TOKEN, data_dir=DATA_DIR, viser_port_start=8610, max_live_sessions=3))
 
 
 @pytest.fixture(scope="module")
