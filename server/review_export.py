@@ -27,7 +27,7 @@ class _SceneOnly(SceneViewer):
     """The review's scene without panels: the exported page shows only what the serializer records."""
 
     def _add_gui(self) -> None:
-        self.server.gui.configure_theme(control_layout="collapsible", show_share_button=False)
+        self.server.gui.configure_theme(show_share_button=False)
 
 
 def export_html(

@@ -100,8 +100,13 @@ async def add_annotation(request: Request, session_id: SessionNumber, body: Anno
     source = await asyncio.to_thread(_reviews(request).source, session_id)
     if source.annotations is None:
         raise InvalidRequestError(f"session {session_id} has no study database for annotations")
-    if body.kind == "interval" and body.code not in source.codes:
-        raise InvalidRequestError(f"unknown code {body.code!r}; the protocol's codes: {list(source.codes)}")
+    if body.kind == "interval":
+        if body.code not in source.codes:
+            raise InvalidRequestError(f"unknown code {body.code!r}; the protocol's codes: {list(source.codes)}")
+        if body.end_s is None or body.end_s < body.start_s:
+            raise InvalidRequestError("an interval needs end_s at or after start_s")
+    elif body.end_s is not None or body.code is not None:
+        raise InvalidRequestError("a bookmark has a single time and no code: leave end_s and code out")
     row = await asyncio.to_thread(
         source.annotations.add, body.reviewer, body.kind, body.start_s, body.end_s, body.code, body.note
     )
