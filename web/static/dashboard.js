@@ -77,7 +77,7 @@ function selectStudy(s) {
 const COLOURS = ["#2f6fde", "#d9480f", "#1f8a4c", "#9c36b5", "#e67700", "#0b7285", "#c2255c", "#5c940d"];
 
 function drawCurves(curves) {
-  const svg = $("curve"), W = 560, H = 260, L = 44, R = 12, T = 12, B = 30;
+  const svg = $("curve"), W = 560, H = 260, L = 44, R = 70, T = 14, B = 30;
   const points = curves.flatMap((c) => c.episodes.map((e) => e.reward));
   const n = Math.max(1, ...curves.map((c) => c.episodes.length ? c.episodes[c.episodes.length - 1].index + 1 : 0));
   let lo = Math.min(0, ...points), hi = Math.max(1, ...points);
@@ -120,7 +120,8 @@ async function refreshStudy() {
   drawCurves(curves);
   $("participants").querySelector("tbody").replaceChildren(...people.map((p) => el("tr", {},
     el("td", {}, p.code), el("td", {}, p.role + " · " + (p.group || "-")),
-    el("td", {}, el("span", { class: "pill " + p.status }, p.status), p.enrollment ? " (" + p.enrollment + ")" : ""),
+    el("td", {}, el("span", { class: "pill " + p.status }, p.status),
+      p.enrollment && p.enrollment !== p.status ? " (link: " + p.enrollment + ")" : ""),
     el("td", {}, p.consent_version ? "v" + p.consent_version : "—"), el("td", {}, p.prolific_pid || "—"),
     el("td", {}, ...p.sessions.map((s) => s.recording
       ? el("button", { class: "quiet", onclick: () => download("/api/studies/" + id + "/sessions/" + s.id + "/recording",
