@@ -115,16 +115,35 @@ class StudyParticipants:
         return token, enrollment
 
     def _decide(self, info: StudyInfo, study_id: int):
+        """Settle who finished, then choose; a reclaimed hold's live session (nobody watching it) is stopped."""
         db = self.records.db
-        rows = db.enrollments_of(study_id)
-        uses = [SlotUse(e.id, e.slot, e.state, e.last_seen_at, self._alive(e.id)) for e in rows]
+        rows = [self._settle(e) if e.state == "running" else e for e in db.enrollments_of(study_id)]
+        uses = [SlotUse(e.id, e.slot, e.state, e.last_seen_at, self._present(e.id)) for e in rows]
         sequential = info.plan.protocol.learner.carry_across_participants
         decision = choose_slot(info.schedules, uses, self.clock(), self.settings.slot_timeout_s, sequential)
         for e in rows:
             if e.id in decision.reclaimed:
                 db.update_enrollment(e.id, state="abandoned")
                 db.log_assignment(study_id, {"kind": "reclaim", "slot": e.slot, "enrollment": e.id}, e.participant_id)
+                self._stop_live(e.id)
         return decision
+
+    def _present(self, enrollment_id: int) -> bool:
+        """The participant's live session is open with their viewer connected: they are there now."""
+        entry = self.live_of(enrollment_id)
+        return entry is not None and entry.live.status().get("viewer_clients", 0) > 0
+
+    def _settle(self, e):
+        """Issue the completion code once the latest session is completed and its recording closed."""
+        row = self._latest_session(e, "completed")
+        if row is None or not recording_closed(row.mcap_path):
+            return e
+        db = self.records.db
+        code = secrets.token_hex(4).upper()
+        e = db.update_enrollment(e.id, durable=True, state="completed", completion_code=code, completed_at=self.clock())
+        db.set_participant_status(e.participant_id, "completed")
+        self._stop_live(e.id)
+        return e
 
     # -- who is asking ------------------------------------------------------------------------------------
     def enrollment(self, info: StudyInfo, token: str | None):
@@ -213,15 +232,8 @@ class StudyParticipants:
     # -- completion ---------------------------------------------------------------------------------------
     def progress(self, e) -> dict[str, Any]:
         """Where the participant is; the completion code once their data is durably committed."""
-        db = self.records.db
         if e.state != "completed":
-            row = self._latest_session(e, "completed")
-            if row is not None and recording_closed(row.mcap_path):
-                code = secrets.token_hex(4).upper()
-                e = db.update_enrollment(e.id, durable=True, state="completed", completion_code=code,
-                                         completed_at=self.clock())  # fmt: skip
-                db.set_participant_status(e.participant_id, "completed")
-                self._stop_live(e.id)
+            e = self._settle(e)
         live = self.live_of(e.id)
         status = live.live.status() if live is not None else None
         study = (status or {}).get("study", {})

@@ -8,7 +8,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from study_path_helpers import PROTOCOLS, join_and_consent, studio
+from study_path_helpers import PROTOCOLS, consent_fields, join_and_consent, studio, wait_for
 
 from server.assignment import SlotUse, cell_of, choose_slot
 from studies.protocol import load_protocol
@@ -112,3 +112,32 @@ def test_over_http_abandoned_slots_are_reclaimed_and_every_decision_is_logged(tm
         r = client.get("/study/study_groups/instructions", params={"token": cookies[0]})
         assert r.status_code == 410 and "expired" in r.text
         assert client.get("/study/study_groups/instructions", params={"token": cookies[1]}).status_code == 200
+
+
+def test_one_at_a_time_a_newcomer_waits_until_an_unwatched_session_is_abandoned(tmp_path):
+    """study_path carries its learner across participants: one at a time. A live session nobody watches
+    holds its slot only until the timeout; then the slot is reclaimed and that session stopped."""
+    with studio(tmp_path, 8915, slot_timeout_s=30.0) as client:
+        service = client.app.state.study_participants
+        now = [T0]
+        service.clock = lambda: now[0]
+        join_and_consent(client, "study_path", pid=f"{1:024x}")
+        viewer = client.post("/study/study_path/session").json()["viewer"]
+        sid = viewer.split("/")[2].split("?")[0]
+        live = client.app.state.registry.get(sid).live
+        first = client.cookies.get("dyad_study")
+        client.cookies.clear()
+        page = client.get("/study/study_path/join")
+        body = {"accept": True, **consent_fields(page.text)}
+        r = client.post("/study/study_path/consent", json=body)
+        assert r.status_code == 503 and r.headers["retry-after"] == "60" and "try again" in r.json()["detail"]
+        now[0] = T0 + dt.timedelta(seconds=31)  # the first participant's viewer never connected, 31 s ago
+        r = client.post("/study/study_path/consent", json=body)
+        assert r.status_code == 201, r.text
+        assert wait_for(lambda: not live.alive, 10, "the abandoned session to stop")
+        db = service.records.db
+        log = [(a.decision["kind"], a.decision.get("reason"), a.decision.get("slot")) for a in db.assignments_of(1)]
+        assert log == [("assign", "assigned", 0), ("assign", "busy", None), ("reclaim", None, 0),
+                       ("assign", "assigned", 0)]  # fmt: skip
+        assert [p.code for p in db.list_participants(1)] == ["P01", "P01.2"]
+        assert client.get("/study/study_path/session", params={"token": first}).status_code == 410
