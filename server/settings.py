@@ -38,7 +38,7 @@ class Settings(BaseSettings):
     # Participants who join through a study link /study/{protocol}/join (docs/studies.md):
     open_studies: list[str] | None = None  # the protocols open to study links; None: every protocol offered
     slot_timeout_s: float = Field(1800.0, gt=0)  # a slot whose participant has not been seen this long is reclaimed
-    study_requests_per_minute: int = Field(60, ge=1, le=100_000)  # from one client address, on the study pages
+    study_requests_per_minute: int = Field(120, ge=1, le=100_000)  # from one client address, on the study pages
 
     @model_validator(mode="after")
     def _default_database(self) -> Settings:
