@@ -12,7 +12,8 @@ Coming back: while the live session is open, the same one (a reload of the viewe
 here); once it has ended (a restart of the studio, a stop), a new live session resumes from the last
 checkpoint: its world state, its learner state, and the episode it was at (one cut short by the stop is
 run again). Withdrawal stops the live session and deletes the participant's rows (cascading to consent,
-enrollment, sessions, episodes, assignments), their MCAP files and checkpoints.
+enrollment, sessions, episodes, assignments), their MCAP files and checkpoints, and the study's built
+report (which has their episodes in it).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 import datetime as dt
 import logging
 import secrets
+import shutil
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -266,6 +268,9 @@ class StudyParticipants:
                 if f.exists():
                     f.unlink()
                     removed += 1
+            report = self.records.data_dir / "reports" / f"study{person.study_id}"
+            if report.is_dir():  # a built report has their episodes in it: it goes too (it can be rebuilt)
+                shutil.rmtree(report)
         log.info("participant %s of %s withdrawn: %d sessions, %d files deleted", person.code, study_name,
                  len(sessions), removed)  # fmt: skip
         return {"sessions": len(sessions), "files": removed}
