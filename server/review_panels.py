@@ -17,18 +17,17 @@ from studies.review_markers import MARKER_KINDS
 
 MAX_MARKS = 150  # slider marks drawn (all markers stay reachable through the jump buttons)
 _LEARNER_KEYS = (
-    "state",
-    "predicates",
     "action",
     "selected",
-    "q_values",
+    "explored",
+    "reward",
+    "goal",
+    "motor",
     "classifier",
     "classifiers",
-    "goal",
-    "potentials",
-    "reward",
-    "motor",
+    "discovery",
 )
+_SHOWN_APART = ("event", "events", "time", "state", "predicates", "q", "q_values", "potentials", "classifier_version")
 
 
 def _fmt(value: Any, limit: int = 8) -> str:
@@ -46,16 +45,27 @@ def _fmt(value: Any, limit: int = 8) -> str:
 
 
 def learner_markdown(decision) -> str:
-    """The learner's state as of its latest decision: its name and time, then known keys first."""
+    """The learner's state as of its latest decision: predicates, chosen action, Q-values, the hidden-state
+    classifier in force, cognitive-map potentials (whichever the learner logs), then the other keys."""
     if decision is None:
         return "*No decision yet.*"
     data = decision.data
-    details = data.get("details") or {}
+    d = data.get("details") or {}
     lines = [f"**{data.get('decision', '?')}** at {decision.t:.2f} s ({data.get('learner', '')})", ""]
-    keys = [k for k in _LEARNER_KEYS if k in details] + sorted(
-        k for k in details if k not in _LEARNER_KEYS and k not in ("event", "events", "time")
-    )
-    lines += [f"- {k}: `{_fmt(details[k])}`" for k in keys]
+    state, names = d.get("state"), d.get("predicates")
+    if isinstance(state, list) and isinstance(names, list) and len(state) == len(names):
+        lines.append("- predicates: `" + ", ".join(f"{n}={v}" for n, v in zip(names, state, strict=True)) + "`")
+    elif state is not None:
+        lines.append(f"- state: `{_fmt(state)}`")
+    q = d.get("q", d.get("q_values"))
+    if isinstance(q, dict):
+        lines.append(f"- Q-values: `{_fmt(q)}`")
+    if "classifier_version" in d:
+        lines.append(f"- hidden-state classifier: version `{d['classifier_version']}`")
+    if isinstance(d.get("potentials"), dict):
+        lines.append(f"- map potentials: `{_fmt(d['potentials'])}`")
+    keys = [k for k in _LEARNER_KEYS if k in d] + sorted(k for k in d if k not in _LEARNER_KEYS + _SHOWN_APART)
+    lines += [f"- {k}: `{_fmt(d[k])}`" for k in keys]
     return "\n".join(lines)
 
 

@@ -43,6 +43,13 @@ def test_the_review_page_is_for_the_experimenter_only(studio):
     viewer = app.state.reviews.get(1)
     assert viewer is not None and viewer.index.metadata["protocol"] == "demo"
     assert viewer.codes == CODES
+    entry, participant_token = app.state.registry.create("katana_pick_place")  # a live participant
+    try:
+        assert client.get("/review/1", params={"token": participant_token}).status_code == 403
+        r = client.get("/api/recordings/1/annotations.csv", params={"token": participant_token})
+        assert r.status_code == 403
+    finally:
+        app.state.registry.close_all()
 
 
 def test_unknown_or_malformed_sessions_get_clear_4xx_errors(studio):
