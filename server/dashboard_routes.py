@@ -65,13 +65,13 @@ def list_studies(request: Request, who: Experimenter) -> list[dict[str, Any]]:
     registry, settings = request.app.state.registry, request.app.state.settings
     with OrmSession(db.engine) as s:
         rows = list(s.scalars(select(Study).order_by(Study.id)))
-    offered = registry.protocols()
+    offered = _current_hashes(registry.protocols())
     out = []
     for st in rows:
         people = db.list_participants(st.id)
         sessions = db.list_sessions(st.id)
         listed = settings.open_studies is None or st.protocol_name in settings.open_studies
-        open_ = st.protocol_name in offered and listed
+        open_ = offered.get(st.protocol_name) == st.protocol_hash and listed  # the link leads to this study
         out.append(
             {
                 "id": st.id, "name": st.name, "protocol": st.protocol_name, "protocol_version": st.protocol_version,
@@ -80,6 +80,20 @@ def list_studies(request: Request, who: Experimenter) -> list[dict[str, Any]]:
                 "join_path": f"/study/{st.protocol_name}/join" if open_ else None,
             }
         )  # fmt: skip
+    return out
+
+
+def _current_hashes(files: dict[str, FilePath]) -> dict[str, str]:
+    """Protocol name -> the hash of its file now (a changed file is a new study; an invalid one is left out)."""
+    from studies.errors import ProtocolError
+    from studies.protocol import load_protocol
+
+    out = {}
+    for name, path in files.items():
+        try:
+            out[name] = load_protocol(path).hash
+        except ProtocolError:
+            continue
     return out
 
 

@@ -107,6 +107,8 @@ def join(
             studies.records.db.update_enrollment(e.id, token_hash=token_hash(token))
             redirect = RedirectResponse(f"/study/{study}/{_step(study, e.state)}", 303, headers=_PAGE)
             return _with_cookie(redirect, request, study, token)
+    if studies.full(info):
+        raise StudyPathError(409, "this study has all the participants it needs; thank you")
     p = info.plan.protocol
     ids = {"PROLIFIC_PID": PROLIFIC_PID, "STUDY_ID": STUDY_ID, "SESSION_ID": SESSION_ID}
     page = render(

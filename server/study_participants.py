@@ -88,6 +88,12 @@ class StudyParticipants:
         plan = self.registry.plan(name, None, 0)
         return StudyInfo(name, plan, compile_schedule(plan.protocol, plan.seed).participants)
 
+    def full(self, info: StudyInfo) -> bool:
+        """Every slot of the study has a completed session (a read-only look, for the link's first page)."""
+        study_id = self.records.ensure_study(info.plan)
+        done = {e.slot for e in self.records.db.enrollments_of(study_id) if e.state == "completed"}
+        return len(done) >= len(info.schedules)
+
     # -- consent and assignment ---------------------------------------------------------------------------
     def consent(self, info: StudyInfo, version: str, text_hash: str, ids: dict[str, str | None]) -> tuple[str, Any]:
         """Record an accepted consent; returns (access token, enrollment). 409 if the text changed or full."""

@@ -8,7 +8,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from study_path_helpers import PROTOCOLS, consent_fields, join_and_consent, studio, wait_for
+from study_path_helpers import PROTOCOLS, consent_fields, join_and_consent, play_round, studio, wait_for
 
 from server.assignment import SlotUse, cell_of, choose_slot
 from studies.protocol import load_protocol
@@ -141,3 +141,23 @@ def test_one_at_a_time_a_newcomer_waits_until_an_unwatched_session_is_abandoned(
                        ("assign", "assigned", 0)]  # fmt: skip
         assert [p.code for p in db.list_participants(1)] == ["P01", "P01.2"]
         assert client.get("/study/study_path/session", params={"token": first}).status_code == 410
+
+
+def test_a_full_study_says_so_at_its_link(tmp_path):
+    with studio(tmp_path, 8925) as client:
+        join_and_consent(client, "study_single")
+        viewer = client.post("/study/study_single/session").json()["viewer"]
+        sid, token = viewer.split("/")[2].split("?")[0], viewer.split("token=")[1]
+        play_round(client, sid, token)
+        assert wait_for(lambda: client.get("/study/study_single/status").json()["completion_code"], 10, "the code")
+        r = client.get("/study/study_single/join", follow_redirects=False)
+        assert r.status_code == 303 and r.headers["location"].endswith("/complete")  # the one who took part
+        client.cookies.clear()
+        page = client.get("/study/study_single/join", headers={"Accept": "text/html"})
+        assert page.status_code == 409 and "all the participants it needs" in page.text  # a newcomer
+        consent = load_protocol(PROTOCOLS / "study_single.toml").consent
+        body = {"accept": True, "version": consent.version, "text_hash": consent.text_hash}
+        r = client.post("/study/study_single/consent", json=body)
+        assert r.status_code == 409 and "all the participants it needs" in r.json()["detail"]
+        log = [a.decision["reason"] for a in client.app.state.study_participants.records.db.assignments_of(1)]
+        assert log == ["assigned", "full"]
