@@ -112,14 +112,11 @@ class StudyParticipants:
             slot = info.schedules[decision.slot]
             taken = {p.code for p in db.list_participants(study_id)}
             code = next(c for k in range(1, 10_000) if (c := slot.code if k == 1 else f"{slot.code}.{k}") not in taken)
-            person = db.add_participant(
-                study_id, code, slot.role, group=slot.group, prolific_pid=ids.get("PROLIFIC_PID"),
-                study_id_ext=ids.get("STUDY_ID"), session_id_ext=ids.get("SESSION_ID"),
-            )  # fmt: skip
-            db.record_consent(person.id, consent.version, consent.text_hash)
             token = new_participant_token()
-            enrollment = db.add_enrollment(study_id, person.id, slot.index, token_hash(token), self.clock())
-            db.log_assignment(study_id, decision.to_dict(), person.id)
+            _, enrollment = db.enroll(
+                study_id, code, slot.role, slot.index, token_hash(token), (consent.version, consent.text_hash),
+                decision.to_dict(), group=slot.group, ids=ids, at=self.clock(),
+            )  # fmt: skip
         return token, enrollment
 
     def _decide(self, info: StudyInfo, study_id: int):

@@ -232,16 +232,43 @@ class Database:
 
     # --- enrollments (participants who joined through a study link) -------------------------------
 
-    def add_enrollment(
-        self, study_id: int, participant_id: int, slot: int, token_hash: str, at: dt.datetime | None = None
-    ) -> Enrollment:
-        """Durably (written with the consent it follows): who holds which slot, and their token's hash."""
-        at = at or utc_now()
-        row = Enrollment(
-            study_id=study_id, participant_id=participant_id, slot=slot, token_hash=token_hash,
-            created_at=at, last_seen_at=at,
-        )  # fmt: skip
-        return self._add(row, durable=True)
+    def enroll(
+        self,
+        study_id: int,
+        code: str,
+        role: str,
+        slot: int,
+        token_hash: str,
+        consent: tuple[str, str],
+        decision: dict[str, Any],
+        *,
+        group: str | None = None,
+        ids: dict[str, str | None] | None = None,
+        at: dt.datetime | None = None,
+    ) -> tuple[Participant, Enrollment]:
+        """A participant who joined through a study link, in one durable transaction (all or nothing): their
+        row (with the platform's ids), their consent record (version, text hash), their enrollment (slot,
+        token hash) and the assignment decision that gave them the slot."""
+        _check(role, PARTICIPANT_ROLES, "participant role")
+        ids, at = ids or {}, at or utc_now()
+        with self._session(durable=True) as s:
+            self._get(s, Study, study_id)
+            person = Participant(
+                study_id=study_id, code=code, role=role, group=group, status="consented", created_at=at,
+                prolific_pid=ids.get("PROLIFIC_PID"), study_id_ext=ids.get("STUDY_ID"),
+                session_id_ext=ids.get("SESSION_ID"),
+            )  # fmt: skip
+            s.add(person)
+            s.flush()  # its id
+            version, text_hash = consent
+            s.add(ConsentRecord(participant_id=person.id, consent_version=version, text_hash=text_hash, accepted_at=at))
+            row = Enrollment(
+                study_id=study_id, participant_id=person.id, slot=slot, token_hash=token_hash, created_at=at,
+                last_seen_at=at,
+            )  # fmt: skip
+            s.add(row)
+            s.add(Assignment(study_id=study_id, participant_id=person.id, decision=decision, at=at))
+        return person, row
 
     def enrollment_of_token(self, token_hash: str) -> Enrollment | None:
         with self._session() as s:
