@@ -18,6 +18,7 @@ report (which has their episodes in it).
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import logging
 import secrets
@@ -188,7 +189,9 @@ class StudyParticipants:
                 return f"/s/{sid}?token={token}"
             if e.state == "completed" or self._latest_session(e, "completed") is not None:
                 raise StudyPathError(409, "your session is complete: see the completion page")
-            options: dict[str, Any] = {"participant_id": e.participant_id, "finish_url": finish_url}
+            code = self.records.db.get_participant(e.participant_id).code  # P01, or P01.2 on a reclaimed slot
+            slot = dataclasses.replace(info.schedules[e.slot], code=code)  # so the logs name them as the rows do
+            options: dict[str, Any] = {"participant_id": e.participant_id, "finish_url": finish_url, "schedule": slot}
             options.update(self._start_point(info, e))
             entry, token = self.registry.create(
                 protocol=info.name, participant=e.slot, paced=True, plan_options=options

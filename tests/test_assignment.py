@@ -8,7 +8,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from study_path_helpers import PROTOCOLS, consent_fields, join_and_consent, play_round, studio, wait_for
+from study_path_helpers import EXP, PROTOCOLS, consent_fields, join_and_consent, play_round, studio, wait_for
 
 from server.assignment import SlotUse, cell_of, choose_slot
 from studies.protocol import load_protocol
@@ -140,6 +140,11 @@ def test_one_at_a_time_a_newcomer_waits_until_an_unwatched_session_is_abandoned(
         assert log == [("assign", "assigned", 0), ("assign", "busy", None), ("reclaim", None, 0),
                        ("assign", "assigned", 0)]  # fmt: skip
         assert [p.code for p in db.list_participants(1)] == ["P01", "P01.2"]
+        viewer = client.post("/study/study_path/session").json()["viewer"]
+        second = client.app.state.registry.get(viewer.split("/")[2].split("?")[0])
+        assert second.participant == "P01.2" and second.live.status()["study"]["participant"] == "P01.2"
+        assert second.live.record.mcap_path.name.endswith("_P01.2_s2.mcap")
+        client.post(f"/api/sessions/{second.id}/stop", headers=EXP)
         assert client.get("/study/study_path/session", params={"token": first}).status_code == 410
 
 
