@@ -28,25 +28,33 @@ _MESSAGE = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish tim
 _CHUNK_HEAD = struct.Struct("<QQQI")  # start, end, uncompressed size, uncompressed crc
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
+_U16 = struct.Struct("<H")
+_OP_MESSAGE_INDEX = 0x07
+_HEAD = _RECORD.size + _MESSAGE.size  # a message record's bytes before its data
 CHUNK_CACHE = 4  # decompressed chunks kept (a seek and its neighbours)
 
 
 @dataclass
 class TopicRefs:
-    """Where every message of one topic lies: log times [ns], chunk numbers, data offsets and sizes."""
+    """Where every message of one topic lies: log times [ns], chunk numbers, record offsets in the chunk."""
 
-    times: list[int] = field(default_factory=list)
-    chunks: list[int] = field(default_factory=list)
-    offsets: list[int] = field(default_factory=list)
-    sizes: list[int] = field(default_factory=list)
+    times: list[np.ndarray] = field(default_factory=list)  # one array per chunk
+    chunks: list[np.ndarray] = field(default_factory=list)
+    offsets: list[np.ndarray] = field(default_factory=list)
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return (
-            np.array(self.times, dtype=np.int64),
-            np.array(self.chunks, dtype=np.int32),
-            np.array(self.offsets, dtype=np.int64),
-            np.array(self.sizes, dtype=np.int64),
-        )
+    def add(self, chunk: int, times, offsets) -> None:
+        times = np.asarray(times, dtype=np.int64)
+        self.times.append(times)
+        self.chunks.append(np.full(len(times), chunk, dtype=np.int32))
+        self.offsets.append(np.asarray(offsets, dtype=np.int64))
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(times, chunks, offsets), sorted by time (stable: file order breaks ties)."""
+        if not self.times:
+            return np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0, np.int64)
+        times, chunks, offsets = np.concatenate(self.times), np.concatenate(self.chunks), np.concatenate(self.offsets)
+        order = np.argsort(times, kind="stable")
+        return times[order], chunks[order], offsets[order]
 
 
 class ChunkFile:
@@ -107,38 +115,69 @@ class ChunkFile:
             self._cache.popitem(last=False)
         return data
 
-    def message(self, chunk: int, offset: int, size: int) -> bytes:
-        return self.chunk(chunk)[offset : offset + size]
+    def message(self, chunk: int, offset: int) -> bytes:
+        """The data of the message record at `offset` of chunk `chunk`."""
+        data = self.chunk(chunk)
+        _, length = _RECORD.unpack_from(data, offset)
+        return data[offset + _HEAD : offset + _RECORD.size + length]
 
-    def scan(self, topics: Iterable[str], keep: Callable[[str, bytes], bool] | None = None):
-        """One pass over every chunk: TopicRefs per topic, and the data of the messages `keep` wants.
+    def _message_index(self, k: int) -> dict[int, tuple[np.ndarray, np.ndarray]] | None:
+        """{channel id: (log times, record offsets)} from chunk k's MessageIndex records, None if it has none."""
+        index = self.chunk_indexes[k]
+        if not index.message_index_offsets or not index.message_index_length:
+            return None
+        self._file.seek(index.chunk_start_offset + index.chunk_length)
+        raw = self._file.read(index.message_index_length)
+        out, i = {}, 0
+        while i < len(raw):
+            opcode, length = _RECORD.unpack_from(raw, i)
+            if opcode == _OP_MESSAGE_INDEX:
+                (cid,) = _U16.unpack_from(raw, i + _RECORD.size)
+                (size,) = _U32.unpack_from(raw, i + _RECORD.size + 2)
+                start = i + _RECORD.size + 6
+                pairs = np.frombuffer(raw, dtype="<u8", count=size // 8, offset=start).reshape(-1, 2)
+                out[cid] = (pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64))
+            i += _RECORD.size + length
+        return out
 
-        Returns (refs by topic, [(topic, log time ns, data)] in file order for kept messages).
+    def _walk(self, k: int) -> dict[int, tuple[list[int], list[int]]]:
+        """{channel id: (log times, record offsets)} by walking chunk k's records (no message index)."""
+        data, out = self.chunk(k), {}
+        i, n = 0, len(data)
+        while i < n:
+            opcode, length = _RECORD.unpack_from(data, i)
+            if opcode == _OP_MESSAGE:
+                cid, _, log_time, _ = _MESSAGE.unpack_from(data, i + _RECORD.size)
+                times, offsets = out.setdefault(cid, ([], []))
+                times.append(log_time)
+                offsets.append(i)
+            i += _RECORD.size + length
+        return out
+
+    def scan(self, topics: Iterable[str], payloads: Iterable[str], keep: Callable[[str, bytes], bool] | None = None):
+        """One pass over the chunks: where every message of `topics` lies, and the data of `payloads`' messages
+        (those `keep` accepts). Message indexes give times and offsets without decompressing; a chunk is
+        decompressed only when it holds a message whose data is wanted.
+
+        Returns (TopicRefs by topic, [(topic, log time ns, data)] sorted by time).
         """
-        wanted = {cid: t for cid, t in self.topic_of.items() if t in set(topics)}
+        wanted = {cid: t for cid, t in self.topic_of.items() if t in set(topics) | set(payloads)}
+        payload_ids = {cid for cid, t in wanted.items() if t in set(payloads)}
         refs = {t: TopicRefs() for t in set(wanted.values())}
         kept: list[tuple[str, int, bytes]] = []
-        unpack_record, unpack_message = _RECORD.unpack_from, _MESSAGE.unpack_from
-        head = _RECORD.size + _MESSAGE.size
         for k in range(len(self.chunk_indexes)):
-            data = self.chunk(k)
-            i, n = 0, len(data)
-            while i < n:
-                opcode, length = unpack_record(data, i)
-                if opcode == _OP_MESSAGE:
-                    cid, _, log_time, _ = unpack_message(data, i + _RECORD.size)
-                    topic = wanted.get(cid)
-                    if topic is not None:
-                        start, size = i + head, length - _MESSAGE.size
-                        r = refs[topic]
-                        r.times.append(log_time)
-                        r.chunks.append(k)
-                        r.offsets.append(start)
-                        r.sizes.append(size)
-                        if keep is not None:
-                            payload = data[start : start + size]
-                            if keep(topic, payload):
-                                kept.append((topic, log_time, payload))
-                i += _RECORD.size + length
-        kept.sort(key=lambda m: m[1])  # chunks may overlap in time; stable, so file order breaks ties
-        return refs, kept
+            located = self._message_index(k)
+            if located is None:
+                located = self._walk(k)
+            for cid, (times, offsets) in located.items():
+                topic = wanted.get(cid)
+                if topic is None or not len(times):
+                    continue
+                refs[topic].add(k, times, offsets)
+                if cid in payload_ids:
+                    for t, off in zip(np.asarray(times).tolist(), np.asarray(offsets).tolist(), strict=True):
+                        data = self.message(k, off)
+                        if keep is None or keep(topic, data):
+                            kept.append((t, k, off, topic, data))
+        kept.sort(key=lambda m: m[:3])  # by time, then file order (an episode's end before the next start)
+        return refs, [(topic, t, data) for t, _, _, topic, data in kept]

@@ -24,7 +24,7 @@ from studies.review_chunks import ChunkFile
 from studies.review_markers import Marker, markers_of
 from studies.review_scene import decode_scene_update, robot_of
 
-_DRAG = b'"kind":"drag"'
+_DRAGS = (b'"kind": "drag"', b'"kind":"drag"')  # as SessionLog writes drags, and as json.dumps would
 
 
 @dataclass(frozen=True)
@@ -33,12 +33,6 @@ class Timed:
 
     t: float
     data: dict[str, Any]
-
-
-def _sorted_refs(refs) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    times, chunks, offsets, sizes = refs.arrays()
-    order = np.argsort(times, kind="stable")
-    return times[order], chunks[order], offsets[order], sizes[order]
 
 
 def _latest(times: np.ndarray, ns: int) -> int:
@@ -56,6 +50,7 @@ class TimelineIndex:
         self.events: list[Timed] = []
         self.decisions: list[Timed] = []
         self.inputs: list[Timed] = []
+        input_ns: list[int] = []
         for topic, ns, data in kept:
             t = ns / 1e9
             if topic == ch.TOPIC_SCENE:
@@ -69,16 +64,18 @@ class TimelineIndex:
                 self.decisions.append(Timed(t, json.loads(data)))
             elif topic == ch.TOPIC_HUMAN_INPUTS:
                 self.inputs.append(Timed(t, json.loads(data)))
+                input_ns.append(ns)
         salvage = file.metadata_records().get(ch.METADATA_SALVAGE, {})
         self.recovered = salvage.get("recovered") == "true"
         self.decision_times = np.array([d.t for d in self.decisions])
         self.input_times = np.array([d.t for d in self.inputs])
-        self._tf = _sorted_refs(refs[ch.TOPIC_TF]) if ch.TOPIC_TF in refs else None
-        self._joints = _sorted_refs(refs[ch.TOPIC_JOINT_STATES]) if ch.TOPIC_JOINT_STATES in refs else None
-        drags = refs.get(ch.TOPIC_HUMAN_INPUTS)
-        self.drag_times = np.array([]) if drags is None else np.sort(np.array(drags.times)) / 1e9
+        self._tf = refs[ch.TOPIC_TF].arrays() if ch.TOPIC_TF in refs else None
+        self._joints = refs[ch.TOPIC_JOINT_STATES].arrays() if ch.TOPIC_JOINT_STATES in refs else None
+        every_input = refs[ch.TOPIC_HUMAN_INPUTS].arrays()[0] if ch.TOPIC_HUMAN_INPUTS in refs else np.zeros(0)
+        not_drags = np.array(input_ns, dtype=np.int64)
+        self.drag_times = every_input[~np.isin(every_input, not_drags)] / 1e9  # the drags' times only
         self.cameras = {
-            topic[len(ch.CAMERA_TOPIC_PREFIX) : -len(ch.CAMERA_TOPIC_SUFFIX)]: _sorted_refs(r)
+            topic[len(ch.CAMERA_TOPIC_PREFIX) : -len(ch.CAMERA_TOPIC_SUFFIX)]: r.arrays()
             for topic, r in refs.items()
             if ch.is_camera_topic(topic)
         }
@@ -98,12 +95,11 @@ class TimelineIndex:
         located = {ch.TOPIC_TF, ch.TOPIC_JOINT_STATES, *(t for t in file.topic_of.values() if ch.is_camera_topic(t))}
 
         def keep(topic: str, data: bytes) -> bool:
-            if topic == ch.TOPIC_HUMAN_INPUTS:
-                return _DRAG not in data[:64]  # drags are many and shown only as "dragging"
-            return topic in sparse
+            # drags are many and shown only as "dragging": their times are enough
+            return topic != ch.TOPIC_HUMAN_INPUTS or not any(d in data[:80] for d in _DRAGS)
 
         try:
-            refs, kept = file.scan(sparse | located | {ch.TOPIC_HUMAN_INPUTS}, keep)
+            refs, kept = file.scan(located, sparse | {ch.TOPIC_HUMAN_INPUTS}, keep)
             return cls(path, file, refs, kept)
         except BaseException:
             file.close()
@@ -120,8 +116,8 @@ class TimelineIndex:
 
     # -- poses ------------------------------------------------------------------------------------------
     def _tf_message(self, k: int) -> list[tuple[str, str, list[float], list[float]]]:
-        _, chunks, offsets, sizes = self._tf
-        return list(_transforms(self._file.message(int(chunks[k]), int(offsets[k]), int(sizes[k]))))
+        _, chunks, offsets = self._tf
+        return list(_transforms(self._file.message(int(chunks[k]), int(offsets[k]))))
 
     def _split_static(self) -> tuple[dict[str, tuple[np.ndarray, np.ndarray]], list[str]]:
         """Static bodies (in the first /tf message only, written with the scene) and moving ones."""
@@ -160,17 +156,16 @@ class TimelineIndex:
         k = _latest(self._joints[0], round(t * 1e9))
         if k < 0:
             return None
-        _, chunks, offsets, sizes = self._joints
-        return json.loads(self._file.message(int(chunks[k]), int(offsets[k]), int(sizes[k])))
+        _, chunks, offsets = self._joints
+        return json.loads(self._file.message(int(chunks[k]), int(offsets[k])))
 
     def joint_states(self) -> tuple[np.ndarray, np.ndarray]:
         """Every joint-state sample: times (N,) [s] and positions (N, J) (for re-simulation checks)."""
         if self._joints is None:
             return np.zeros(0), np.zeros((0, 0))
-        times, chunks, offsets, sizes = self._joints
+        times, chunks, offsets = self._joints
         rows = [
-            json.loads(self._file.message(int(c), int(o), int(s)))["position"]
-            for c, o, s in zip(chunks, offsets, sizes, strict=True)
+            json.loads(self._file.message(int(c), int(o)))["position"] for c, o in zip(chunks, offsets, strict=True)
         ]
         return times / 1e9, np.array(rows, dtype=float)
 
@@ -182,7 +177,7 @@ class TimelineIndex:
         k = _latest(refs[0], round(t * 1e9))
         if k < 0:
             return None
-        data = self._file.message(int(refs[1][k]), int(refs[2][k]), int(refs[3][k]))
+        data = self._file.message(int(refs[1][k]), int(refs[2][k]))
         fields = dict(proto_fields(data))
         return float(refs[0][k]) / 1e9, bytes(fields.get(2, b"")), bytes(fields.get(3, b"png")).decode()
 

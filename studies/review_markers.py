@@ -59,5 +59,5 @@ def markers_of(events: list, decisions: list, inputs: list, scenario: str) -> li
             out.append(Marker(d.t, "reward", "learner: reward"))
         elif GESTURE_WORDS.intersection(re.split(r"[^a-z]+", name.lower())):
             out.append(Marker(d.t, "gesture", f"learner: {name}"))
-    out.sort(key=lambda m: (m.t, MARKER_KINDS.index(m.kind)))
+    out.sort(key=lambda m: m.t)  # stable: at one instant, events, then inputs, then decisions, in file order
     return out

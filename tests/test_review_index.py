@@ -175,3 +175,33 @@ def test_a_file_that_is_not_a_finished_recording_is_refused_with_a_clear_error(t
     bad.write_bytes(b"not an mcap file at all")
     with pytest.raises(RecordingError, match="salvage"):
         TimelineIndex.open(bad)
+
+
+def test_a_file_without_message_indexes_is_indexed_by_walking_its_chunks(demo, tmp_path):
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    bare = tmp_path / "no_message_index.mcap"
+    with open(demo, "rb") as src, open(bare, "wb") as out:
+        reader = make_reader(src)
+        summary = reader.get_summary()
+        writer = Writer(out, compression=CompressionType.ZSTD, index_types=IndexType.CHUNK)
+        writer.start()
+        schemas = {sid: writer.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()}
+        channels = {
+            cid: writer.register_channel(c.topic, c.message_encoding, schemas.get(c.schema_id, 0))
+            for cid, c in summary.channels.items()
+        }
+        for _, channel, message in reader.iter_messages(log_time_order=False):
+            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+        writer.finish()
+    with TimelineIndex.open(demo) as a, TimelineIndex.open(bare) as b:
+        assert not any(c.message_index_offsets for c in b._file.chunk_indexes)
+        assert b.markers == a.markers and [d.data for d in b.decisions] == [d.data for d in a.decisions]
+        for t in (0.0, 1.0, a.end):
+            assert [(p.name, p.pos.tolist()) for p in b.poses_at(t)] == [
+                (p.name, p.pos.tolist()) for p in a.poses_at(t)
+            ]
+        np.testing.assert_array_equal(b.joint_states()[1], a.joint_states()[1])
+        np.testing.assert_array_equal(b.drag_times, a.drag_times)
+        assert len(a.drag_times) > 100 and not any(i.data["kind"] == "drag" for i in a.inputs)
