@@ -20,9 +20,9 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from studies.errors import StorageError
+from studies.storage_enrollments import EnrollmentMethods
 from studies.storage_models import (
     ANNOTATION_KINDS,
-    ENROLLMENT_STATES,
     PARTICIPANT_ROLES,
     PARTICIPANT_STATUSES,
     SCHEMA_VERSION,
@@ -32,7 +32,6 @@ from studies.storage_models import (
     Assignment,
     Base,
     ConsentRecord,
-    Enrollment,
     Episode,
     Participant,
     SchemaInfo,
@@ -85,7 +84,7 @@ def open_database(url: str) -> Database:
     return Database(engine)
 
 
-class Database:
+class Database(EnrollmentMethods):
     """A study database: an engine and the repository methods the studio needs."""
 
     def __init__(self, engine: Engine) -> None:
@@ -229,67 +228,6 @@ class Database:
         with self._session() as s:
             stmt = select(Assignment).where(Assignment.study_id == study_id).order_by(Assignment.id)
             return list(s.scalars(stmt))
-
-    # --- enrollments (participants who joined through a study link) -------------------------------
-
-    def enroll(
-        self,
-        study_id: int,
-        code: str,
-        role: str,
-        slot: int,
-        token_hash: str,
-        consent: tuple[str, str],
-        decision: dict[str, Any],
-        *,
-        group: str | None = None,
-        ids: dict[str, str | None] | None = None,
-        at: dt.datetime | None = None,
-    ) -> tuple[Participant, Enrollment]:
-        """A participant who joined through a study link, in one durable transaction (all or nothing): their
-        row (with the platform's ids), their consent record (version, text hash), their enrollment (slot,
-        token hash) and the assignment decision that gave them the slot."""
-        _check(role, PARTICIPANT_ROLES, "participant role")
-        ids, at = ids or {}, at or utc_now()
-        with self._session(durable=True) as s:
-            self._get(s, Study, study_id)
-            person = Participant(
-                study_id=study_id, code=code, role=role, group=group, status="consented", created_at=at,
-                prolific_pid=ids.get("PROLIFIC_PID"), study_id_ext=ids.get("STUDY_ID"),
-                session_id_ext=ids.get("SESSION_ID"),
-            )  # fmt: skip
-            s.add(person)
-            s.flush()  # its id
-            version, text_hash = consent
-            s.add(ConsentRecord(participant_id=person.id, consent_version=version, text_hash=text_hash, accepted_at=at))
-            row = Enrollment(
-                study_id=study_id, participant_id=person.id, slot=slot, token_hash=token_hash, created_at=at,
-                last_seen_at=at,
-            )  # fmt: skip
-            s.add(row)
-            s.add(Assignment(study_id=study_id, participant_id=person.id, decision=decision, at=at))
-        return person, row
-
-    def enrollment_of_token(self, token_hash: str) -> Enrollment | None:
-        with self._session() as s:
-            return s.scalars(select(Enrollment).where(Enrollment.token_hash == token_hash)).first()
-
-    def enrollments_of(self, study_id: int) -> list[Enrollment]:
-        with self._session() as s:
-            stmt = select(Enrollment).where(Enrollment.study_id == study_id).order_by(Enrollment.id)
-            return list(s.scalars(stmt))
-
-    def update_enrollment(self, enrollment_id: int, durable: bool = False, **values: Any) -> Enrollment:
-        """Set columns of an enrollment (state, token_hash, last_seen_at, completion_code, completed_at)."""
-        if "state" in values:
-            _check(values["state"], ENROLLMENT_STATES, "enrollment state")
-        with self._session(durable) as s:
-            row = self._get(s, Enrollment, enrollment_id)
-            for key, value in values.items():
-                if key not in ("state", "token_hash", "last_seen_at", "completion_code", "completed_at"):
-                    raise StorageError(f"enrollment has no settable column {key!r}")
-                setattr(row, key, value)
-        return row
 
     # --- sessions and episodes -------------------------------------------------------------------
 

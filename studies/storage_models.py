@@ -20,7 +20,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-SCHEMA_VERSION = 2  # 2: enrollments (participants who joined through a study link)
+SCHEMA_VERSION = 2  # 2: annotations (review) and enrollments (participants who joined through a study link)
 PARTICIPANT_ROLES = ("training", "test")
 PARTICIPANT_STATUSES = ("enrolled", "consented", "active", "completed", "withdrawn")
 ENROLLMENT_STATES = ("consented", "running", "completed", "abandoned")  # see server/study_participants.py
