@@ -141,6 +141,12 @@ class ConsentIn(BaseModel):
 @router.post("/consent", summary="Accept the consent text shown: assigns a slot, stores the consent record")
 def consent(request: Request, study: StudyName, studies: Service, body: ConsentIn):
     info = studies.study(study)
+    if request.cookies.get(COOKIE):  # consented already (a second click, the back button): no second person
+        try:
+            e = studies.enrollment(info, request.cookies.get(COOKIE))
+            return JSONResponse({"next": f"/study/{study}/{_step(study, e.state)}"}, status_code=200)
+        except StudyPathError:
+            pass  # a stale cookie: this is a new consent
     ids = {"PROLIFIC_PID": body.PROLIFIC_PID, "STUDY_ID": body.STUDY_ID, "SESSION_ID": body.SESSION_ID}
     token, _ = studies.consent(info, body.version, body.text_hash, ids)
     response = JSONResponse({"next": f"/study/{study}/instructions"}, status_code=201)

@@ -47,6 +47,10 @@ def test_link_consent_instructions_session_completion_code(tmp_path):
     with studio(tmp_path, 8840) as client:
         nxt = join_and_consent(client, STUDY, STUDY_ID="prolific-study-1", SESSION_ID="prolific-session-1")
         assert nxt == {"next": f"/study/{STUDY}/instructions"} and client.cookies.get("dyad_study")
+        protocol = load_protocol(client.app.state.registry.protocols()[STUDY])
+        twice = {"accept": True, "version": protocol.consent.version, "text_hash": protocol.consent.text_hash}
+        r = client.post(f"/study/{STUDY}/consent", json=twice)  # a second click: the same person, no new row
+        assert r.status_code == 200 and r.json() == {"next": f"/study/{STUDY}/instructions"}
         db = db_of(client)
         try:
             (person,) = db.list_participants(1)
@@ -57,7 +61,6 @@ def test_link_consent_instructions_session_completion_code(tmp_path):
                 "prolific-session-1",
             )
             (consent,) = db.consents_of(person.id)
-            protocol = load_protocol(client.app.state.registry.protocols()[STUDY])
             assert consent.consent_version == "2" and consent.text_hash == protocol.consent.text_hash
             (decision,) = db.assignments_of(1)
             assert decision.participant_id == person.id and decision.decision["slot"] == 0
