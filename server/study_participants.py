@@ -145,10 +145,16 @@ class StudyParticipants:
         if row is None or not recording_closed(row.mcap_path):
             return e
         db = self.records.db
-        code = secrets.token_hex(4).upper()
-        e = db.update_enrollment(e.id, durable=True, state="completed", completion_code=code, completed_at=self.clock())
-        db.set_participant_status(e.participant_id, "completed")
-        self._stop_live(e.id)
+        with self._lock:  # two polls at once must not issue two codes
+            e = db.get_enrollment(e.id)
+            if e.state == "completed":
+                return e
+            code = secrets.token_hex(4).upper()
+            e = db.update_enrollment(
+                e.id, durable=True, state="completed", completion_code=code, completed_at=self.clock()
+            )
+            db.set_participant_status(e.participant_id, "completed")
+            self._stop_live(e.id)
         return e
 
     # -- who is asking ------------------------------------------------------------------------------------

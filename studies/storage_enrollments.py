@@ -63,6 +63,10 @@ class EnrollmentMethods:
             s.add(Assignment(study_id=study_id, participant_id=person.id, decision=decision, at=at))
         return person, row
 
+    def get_enrollment(self, enrollment_id: int) -> Enrollment:
+        with self._session() as s:
+            return self._get(s, Enrollment, enrollment_id)
+
     def enrollment_of_token(self, token_hash: str) -> Enrollment | None:
         with self._session() as s:
             return s.scalars(select(Enrollment).where(Enrollment.token_hash == token_hash)).first()

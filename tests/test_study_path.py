@@ -5,6 +5,8 @@ withdrawal; bad input. Every session is real (a World in a thread, a viser serve
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import pytest
 from sqlalchemy import text
@@ -79,6 +81,9 @@ def test_link_consent_instructions_session_completion_code(tmp_path):
                 assert client.get(f"/study/{STUDY}/status").json()["completion_code"] is None
         st = wait_for(lambda: (s := study_status(client, sid))["state"] == "finished" and s, 10, "the end")
         assert f"/study/{STUDY}/complete" in live.viewer._status.content  # the panel links to the completion page
+        with ThreadPoolExecutor(4) as pool:  # the completion page polling from several tabs at once
+            polls = list(pool.map(lambda _: client.get(f"/study/{STUDY}/status").json(), range(8)))
+        assert len({p["completion_code"] for p in polls}) == 1  # one code, however many ask
         progress = client.get(f"/study/{STUDY}/status").json()
         code = progress["completion_code"]
         assert progress["state"] == "completed" and len(code) == 8
