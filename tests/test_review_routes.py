@@ -28,6 +28,16 @@ def studio(tmp_path_factory):
     protocols.mkdir()
     text = list_protocols()["demo"].read_text()
     (protocols / "demo.toml").write_text(text + f"\n[review]\ncodes = {list(CODES)!r}\n".replace("'", '"'))
+    # Session 2: a recording torn mid-file, its session left `running`, as a crash of the studio leaves them.
+    whole = next(data.glob("*.mcap")).read_bytes()
+    (data / "recordings").mkdir()
+    torn = data / "recordings" / "torn.mcap"  # where the studio writes its live sessions' recordings
+    torn.write_bytes(whole[: len(whole) // 2])
+    db = open_database(f"sqlite:///{data / 'dyad.db'}")
+    study = db.create_study("crashed", "demo", "0" * 64, "1")
+    crashed = db.create_session(db.add_participant(study.id, "P01", "training").id, 0, "0" * 64)
+    db.update_session_status(crashed.id, "running", mcap_path=str(torn))
+    db.close()
     app = create_app(Settings(experimenter_token=TOKEN, data_dir=data, protocol_dir=protocols, viser_port_start=8740))
     with TestClient(app) as client:
         yield client, app, data
@@ -50,6 +60,18 @@ def test_the_review_page_is_for_the_experimenter_only(studio):
         assert r.status_code == 403
     finally:
         app.state.registry.close_all()
+
+
+def test_a_session_a_crash_left_running_is_salvaged_and_reviewed_up_to_its_last_flush(studio):
+    client, app, _ = studio
+    r = client.get("/review/2", headers=EXP)  # the studio salvaged it when it opened the database
+    assert r.status_code == 200
+    assert app.state.registry.records.db.get_session(2).status == "recovered"
+    viewer = app.state.reviews.get(2)
+    full = app.state.reviews.get(1) or app.state.reviews.open(1)
+    assert viewer.index.recovered and 0 < viewer.index.end < full.index.end
+    assert viewer.seek(full.index.end) == viewer.index.end
+    assert "recovered" in viewer.panels.clock.content
 
 
 def test_unknown_or_malformed_sessions_get_clear_4xx_errors(studio):
