@@ -44,6 +44,28 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from studies.errors import StudiesError
+    from studies.report import build_report, default_out
+
+    source, study = Path(args.source), args.study
+    if not source.is_dir():  # not a folder: a study of the studio's data folder, by id or name
+        if not Path("data/dyad.db").is_file():
+            print(f"dyad report: {args.source} is not a folder, and there is no ./data/dyad.db", file=sys.stderr)
+            return 2
+        source, study = Path("data"), args.study or args.source
+    try:
+        out = Path(args.out) if args.out else default_out(source, study)
+        page = build_report(source, out, study=study, fmt=args.format)
+    except StudiesError as exc:
+        print(f"dyad report: {exc}", file=sys.stderr)
+        return 2
+    print(f"report: {page}")
+    return 0
+
+
 def _serve(args: argparse.Namespace) -> int:
     from server.serve import serve
     from server.settings import Settings
@@ -91,6 +113,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--participants", type=int, default=None, help="run only the first N participants")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
+    p = sub.add_parser("report", help="figures, tables and report.html of a study, from its database and recordings")
+    p.add_argument("source", help="a `dyad run --out` folder, a `dyad serve --data` folder, or a study of ./data")
+    p.add_argument("--study", default=None, help="study id or name (default: the folder's latest study)")
+    p.add_argument("--out", default=None, help="output folder (default: SOURCE/reports/<study name>)")
+    p.add_argument("--format", choices=("png", "svg"), default="png", help="figure format (default: png)")
+    p.set_defaults(func=_report)
     p = sub.add_parser("protocols", help="list the study protocols")
     p.set_defaults(func=_protocols)
     p = sub.add_parser("review", help="serve a recorded session (.mcap) for review and print its URL")

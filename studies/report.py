@@ -13,13 +13,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from studies.report_data import ReportError, StudyData, load_study
+from studies.report_data import ReportError, StudyData, choose_study, database_path, list_studies, load_study
 from studies.report_figures import FORMATS, group_comparison, reward_per_episode, success_vs_baseline
 from studies.report_html import render
 from studies.report_learner_figures import decision_boundary, map_potentials, recruited_states
 from studies.report_tables import EPISODE_COLUMNS, SESSION_COLUMNS, episode_rows, session_rows, write_csv
 
-__all__ = ["ReportError", "build_report", "draw_figures"]
+__all__ = ["ReportError", "build_report", "default_out", "draw_figures"]
 
 CAPTIONS = {
     "reward_per_episode": "Accumulated reward per episode in study order (cf. 001 Figs. 3, 4, 6).",
@@ -69,3 +69,14 @@ def build_report(source: Path, out: Path, *, study: str | int | None = None, fmt
     page = out / "report.html"
     page.write_text(render(data, rows, sessions, figures, out, SESSION_COLUMNS))
     return page
+
+
+def default_out(source: Path, study: str | int | None = None) -> Path:
+    """Where `dyad report` writes without --out: `<source>/reports/<study name>`."""
+    from studies.storage import open_database
+
+    db = open_database(f"sqlite:///{database_path(Path(source)).resolve()}")
+    try:
+        return Path(source) / "reports" / choose_study(list_studies(db), study, Path(source)).name
+    finally:
+        db.close()

@@ -80,7 +80,7 @@ def choose_study(studies: list[Study], study: str | int | None, where: Path) -> 
         if str(row.id) == str(study) or row.name == str(study):
             return row
     valid = ", ".join(f"{r.id} ({r.name})" for r in studies)
-    raise ReportError(f"{where}: no study {study!r}; studies: {valid}")
+    raise ReportError(f"{where}: no study {str(study)!r}; studies: {valid}")
 
 
 def database_path(source: Path) -> Path:

@@ -57,7 +57,7 @@ def reward_per_episode(rows: list[dict[str, Any]], out: Path, fmt: str) -> Path 
     if not rows:
         return None
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(9, 4.2))
+    fig, ax = plt.subplots(figsize=(9, 4.6))
     x = np.arange(len(rows))
     reward = np.array([r["reward"] for r in rows], float)
     ax.plot(x, reward, "o-", color="C0", markersize=3, linewidth=1, label="accumulated reward (database)")
@@ -69,23 +69,30 @@ def reward_per_episode(rows: list[dict[str, Any]], out: Path, fmt: str) -> Path 
     if any(t is not None for t in task):
         ax.plot(x, [np.nan if t is None else t for t in task], "s--", color="C3", markersize=2.5, linewidth=1,
                 label="task reward (touch, grasp, action costs)")  # fmt: skip
-    cards = [r["learner_rewards"] or 0 for r in rows]
-    if any(cards):
+    cards = np.array([r["learner_rewards"] or 0 for r in rows], float)
+    if cards.any():  # the cognitive map's reward: the white card it saw (002), episode by episode
         ax2 = ax.twinx()
         ax2.bar(x, cards, color="C2", alpha=0.35, width=0.8, label="rewards the learner saw (white card)")
-        ax2.set_ylabel("rewards seen by the learner")
-        ax2.legend(loc="upper right", fontsize=8)
+        ax2.step(x, np.cumsum(cards), where="mid", color="C2", linewidth=1.8, label="accumulated over the study")
+        ax2.set_ylabel("white-card rewards the learner saw")
+        ax2.set_ylim(0, cards.sum() * 1.15 + 0.5)
+        extra = ax2.get_legend_handles_labels()
+    else:
+        extra = ([], [])
     participants = list(dict.fromkeys(r["participant"] for r in rows))
     if len(participants) > 1:
         for p in participants[1:]:
             first = next(i for i, r in enumerate(rows) if r["participant"] == p)
             ax.axvline(first - 0.5, color="k", linewidth=0.6, linestyle=":")
-    ax.set_ylim(min(0.0, float(np.nanmin(reward))) - 0.1, max(1.0, float(np.nanmax(reward))) + 0.4)
+    shown = np.concatenate([reward, [np.nan if t is None else t for t in task]])
+    ax.set_ylim(min(0.0, float(np.nanmin(shown))) - 0.1, max(1.0, float(np.nanmax(shown))) + 0.4)
     _mark_phases(ax, phase_marks(rows), ax.get_ylim()[1])
-    ax.set_xlabel("episode (study order; dotted lines: next participant)")
+    ax.set_xlabel("episode (study order" + ("; dotted lines: next participant)" if len(participants) > 1 else ")"))
     ax.set_ylabel("accumulated reward per episode")
     ax.set_title(f"{rows[0]['protocol']}: reward per episode (cf. 001 Figs. 3, 4, 6)")
-    ax.legend(loc="lower left", fontsize=8)
+    handles, labels = ax.get_legend_handles_labels()
+    ax.legend(handles + extra[0], labels + extra[1], loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3,
+              fontsize=8, frameon=False)  # fmt: skip
     return save(fig, out, "reward_per_episode", fmt)
 
 
@@ -103,7 +110,7 @@ def _rate_bars(ax, rates: list[Rate], title: str) -> None:
     ax.set_ylim(0, 1.1)
     ax.set_ylabel("success rate (95 % Wilson interval)")
     ax.set_title(title, fontsize=10)
-    ax.legend(loc="upper left", fontsize=8)
+    ax.legend(loc="lower right", fontsize=8)
 
 
 def success_vs_baseline(rows: list[dict[str, Any]], out: Path, fmt: str) -> Path | None:

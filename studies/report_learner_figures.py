@@ -158,6 +158,14 @@ def decision_boundary(study: StudyData, rows: list[dict[str, Any]], out: Path, f
                label=f"not grasped ({(~ok).sum()})")  # fmt: skip
     for k, (threshold, n) in enumerate(sorted(boundaries.items())):
         ax.axvline(threshold, color=f"C{k + 4}", linestyle="--", label=f"boundary on x: {threshold} m ({n} episodes)")
+    lo, hi = np.percentile(xy, 3, axis=0), np.percentile(xy, 97, axis=0)
+    pad = np.maximum(0.25 * (hi - lo), 0.05)
+    lo, hi = lo - pad, hi + pad  # the bulk of the table: a rare far-off triangulation would squash it
+    outside = int((~((xy >= lo) & (xy <= hi)).all(axis=1)).sum())
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    if outside:
+        ax.text(0.01, 0.01, f"{outside} positions outside the view", transform=ax.transAxes, fontsize=7, color="0.4")
     ax.set_xlabel("ball x [m] (as the robot triangulated it)")
     ax.set_ylabel("ball y [m]")
     ax.set_title(f"{study.study.protocol_name}: where the ball was, and the learned boundary (cf. 001 Fig. 5)",

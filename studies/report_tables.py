@@ -1,7 +1,7 @@
 """The report's tables: one tidy row per episode (written as episodes.csv) and one row per session.
 
 Columns are documented in docs/report.md; the counts of inputs and decisions are the messages of the
-session's recording that fall within the episode's span on the session's timeline.
+session's recording that fall within the episode's span on the session's timeline, (start, end].
 """
 
 from __future__ import annotations
@@ -28,8 +28,13 @@ SESSION_COLUMNS = (
 )  # fmt: skip
 
 
+EPS = 1e-6  # [s]: far below a control step, far above the recording's nanosecond rounding
+
+
 def _count(times: list[float], start: float, end: float) -> int:
-    return bisect.bisect_right(times, end + 1e-9) - bisect.bisect_left(times, start - 1e-9)
+    """Messages in (start, end]: a step's messages carry the time after it, so one at an episode's start
+    time belongs to the episode before (a continuing episode starts where the last one ended)."""
+    return bisect.bisect_right(times, end + EPS) - bisect.bisect_right(times, start + EPS)
 
 
 def _episode_starts(session: SessionData) -> dict[tuple[str, int], dict[str, Any]]:
