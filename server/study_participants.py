@@ -30,7 +30,7 @@ from typing import Any
 
 from server.assignment import SlotUse, choose_slot
 from server.auth import new_participant_token, token_hash
-from server.errors import ServerError
+from server.errors import ServerError, SessionLimitError
 from server.sessions import SessionRegistry
 from server.study_records import StudyPlan, StudyRecords
 
@@ -199,9 +199,12 @@ class StudyParticipants:
             slot = dataclasses.replace(info.schedules[e.slot], code=code)  # so the logs name them as the rows do
             options: dict[str, Any] = {"participant_id": e.participant_id, "finish_url": finish_url, "schedule": slot}
             options.update(self._start_point(info, e))
-            entry, token = self.registry.create(
-                protocol=info.name, participant=e.slot, paced=True, plan_options=options
-            )
+            try:
+                entry, token = self.registry.create(
+                    protocol=info.name, participant=e.slot, paced=True, plan_options=options
+                )
+            except SessionLimitError as exc:  # the experimenter's message, in a participant's words
+                raise StudyPathError(503, "the studio is busy just now; please try again in a few minutes", 60) from exc
             entry.live.start()
             self._live[e.id] = (entry.id, token)
             if e.state != "running":

@@ -96,3 +96,14 @@ def test_a_flood_gets_429(tmp_path):
         r = c.get(f"/study/{STUDY}/join")
         assert r.headers["retry-after"] == "60" and "too many requests" in r.json()["detail"]
         assert c.get("/api/health").status_code == 200  # the rest of the studio is unaffected
+
+
+def test_a_full_studio_asks_the_participant_to_come_back(tmp_path):
+    with studio(tmp_path, 8905, max_live_sessions=1) as c:
+        busy = c.post("/api/sessions", json={"scenario": "katana_pick_place", "start": True}, headers=EXP).json()
+        join_and_consent(c, "study_groups")
+        r = c.post("/study/study_groups/session")
+        assert r.status_code == 503 and r.headers["retry-after"] == "60" and "try again" in r.json()["detail"]
+        c.post(f"/api/sessions/{busy['id']}/stop", headers=EXP)
+        viewer = c.post("/study/study_groups/session").json()["viewer"]  # once a place is free
+        c.post(f"/api/sessions/{viewer.split('/')[2].split('?')[0]}/stop", headers=EXP)
