@@ -6,6 +6,7 @@ go; the studio resolves it from the study database (`studio_source`), `dyad revi
 
 from __future__ import annotations
 
+import secrets
 import socket
 import threading
 from collections.abc import Callable
@@ -78,41 +79,63 @@ def free_port() -> int:
 
 
 class ReviewRegistry:
+    """Open reviews, one ReviewViewer per page: each reviewer (each browser tab) drives a timeline of their
+    own. A view is closed when its page's websocket ends, and the oldest past `max_open`."""
+
     def __init__(self, resolve: Callable[[int], ReviewSource], max_open: int = 8):
         self._resolve, self.max_open = resolve, max_open
-        self._open: dict[int, object] = {}
+        self._open: dict[str, tuple[int, object]] = {}  # view key -> (session id, viewer), oldest first
         self._lock = threading.Lock()
 
     def source(self, session_id: int) -> ReviewSource:
         return self._resolve(session_id)
 
-    def open(self, session_id: int):
-        """The session's ReviewViewer, opened now if it is not open yet; the oldest closes past max_open."""
+    def open(self, session_id: int, reviewer: str | None = None) -> tuple[str, object]:
+        """(view key, a new ReviewViewer of the session); `reviewer` names its annotations by default."""
         from server.review_viewer import ReviewViewer
         from studies.recording.errors import RecordingError
         from studies.review_index import TimelineIndex
 
+        source = self._resolve(session_id)
+        annotations = source.annotations
+        if annotations is not None and reviewer:
+            annotations = DbAnnotations(annotations.db, annotations.session_id, reviewer)
+        try:
+            index = TimelineIndex.open(source.path)
+        except RecordingError as exc:
+            raise InvalidRequestError(f"session {session_id}'s recording cannot be reviewed: {exc}") from exc
+        try:
+            viewer = ReviewViewer(index, port=free_port(), annotations=annotations, codes=source.codes)
+        except ValueError as exc:
+            index.close()
+            raise InvalidRequestError(f"session {session_id}'s recording cannot be reviewed: {exc}") from exc
+        key = secrets.token_urlsafe(12)
         with self._lock:
-            viewer = self._open.get(session_id)
-            if viewer is not None:
-                return viewer
-            source = self._resolve(session_id)
-            try:
-                index = TimelineIndex.open(source.path)
-                viewer = ReviewViewer(index, port=free_port(), annotations=source.annotations, codes=source.codes)
-            except (RecordingError, ValueError) as exc:
-                raise InvalidRequestError(f"session {session_id}'s recording cannot be reviewed: {exc}") from exc
-            if len(self._open) >= self.max_open:
-                oldest = next(iter(self._open))
-                self._open.pop(oldest).close()
-            self._open[session_id] = viewer
-            return viewer
+            while len(self._open) >= self.max_open:
+                self._open.pop(next(iter(self._open)))[1].close()
+            self._open[key] = (session_id, viewer)
+        return key, viewer
+
+    def view(self, session_id: int, key: str):
+        """The viewer of an open view of this session, or None."""
+        with self._lock:
+            entry = self._open.get(key)
+        return entry[1] if entry is not None and entry[0] == session_id else None
 
     def get(self, session_id: int):
-        return self._open.get(session_id)
+        """The newest open view of the session (None if none)."""
+        with self._lock:
+            views = [v for sid, v in self._open.values() if sid == session_id]
+        return views[-1] if views else None
+
+    def close(self, key: str) -> None:
+        with self._lock:
+            entry = self._open.pop(key, None)
+        if entry is not None:
+            entry[1].close()
 
     def close_all(self) -> None:
         with self._lock:
-            for viewer in self._open.values():
-                viewer.close()
-            self._open.clear()
+            views, self._open = list(self._open.values()), {}
+        for _, viewer in views:
+            viewer.close()

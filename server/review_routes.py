@@ -1,7 +1,8 @@
 """Review routes (experimenter only): open a recorded session in the review viewer, its annotations, exports.
 
-    GET  /review/{session_id}                          the review page (viser's client, relayed)
-    WS   /review/{session_id}/ws                       its websocket, relayed to the session's ReviewViewer
+    GET  /review/{session_id}[?reviewer=NAME]          the review page (viser's client, relayed): a new view,
+                                                       a timeline of its own, NAME its annotations' default
+    WS   /review/{session_id}/ws/{view}                its websocket, relayed to that view's ReviewViewer
     GET  /api/recordings/{session_id}/annotations.csv  every reviewer's annotations of the session
     POST /api/recordings/{session_id}/annotations      add one (JSON: reviewer, kind, start_s, end_s, code, note)
     GET  /api/recordings/{session_id}/export.html      self-contained page with a playback bar (?start=&end=&fps=)
@@ -24,6 +25,7 @@ from starlette.websockets import WebSocket
 from server.relay import _PAGE_HEADERS, _POINT_AT_RELAY, deny, origin_allowed, relay, viser_client_html
 
 router = APIRouter(tags=["review"])
+VIEW_GRACE_S = 30.0  # how long a view outlives its page's websocket
 SessionNumber = Annotated[int, Path(ge=1, le=2**62, description="the session's id in the study database")]
 
 
@@ -37,23 +39,27 @@ def _reviews(conn):
     return conn.app.state.reviews
 
 
-def review_page(session_id: int) -> str:
+def review_page(session_id: int, view: str) -> str:
     html = viser_client_html()
-    script = _POINT_AT_RELAY % json.dumps(f"/review/{session_id}/ws")
+    script = _POINT_AT_RELAY % json.dumps(f"/review/{session_id}/ws/{view}")
     head = html.find("<head>") + len("<head>")
     return html[:head] + script + html[head:] if head >= len("<head>") else script + html
 
 
 @router.get("/review/{session_id}", response_class=HTMLResponse, include_in_schema=False)
-async def review(request: Request, session_id: SessionNumber):
+async def review(
+    request: Request,
+    session_id: SessionNumber,
+    reviewer: Annotated[str | None, Query(min_length=1, max_length=64)] = None,
+):
     """The review page of a recorded session: the 3D scene, a timeline, the learner's state beside it."""
     _experimenter(request)
-    await asyncio.to_thread(_reviews(request).open, session_id)
-    return HTMLResponse(review_page(session_id), headers=_PAGE_HEADERS)
+    view, _ = await asyncio.to_thread(_reviews(request).open, session_id, reviewer)
+    return HTMLResponse(review_page(session_id, view), headers=_PAGE_HEADERS)
 
 
-@router.websocket("/review/{session_id}/ws")
-async def review_socket(websocket: WebSocket, session_id: int):
+@router.websocket("/review/{session_id}/ws/{view}")
+async def review_socket(websocket: WebSocket, session_id: int, view: str):
     from server.auth import AuthError
 
     try:
@@ -62,10 +68,22 @@ async def review_socket(websocket: WebSocket, session_id: int):
         return await deny(websocket, exc.status, exc.detail)
     if not origin_allowed(websocket, websocket.app.state.settings.allowed_origins):
         return await deny(websocket, 403, "origin not allowed")
-    viewer = _reviews(websocket).get(session_id)
+    reviews = _reviews(websocket)
+    viewer = reviews.view(session_id, view)
     if viewer is None:
-        return await deny(websocket, 404, f"review {session_id} is not open: load /review/{session_id} first")
-    await relay(websocket, viewer.port)  # the reviewer drives the timeline: not watch-only
+        return await deny(websocket, 404, f"this review of session {session_id} is not open: load /review/{session_id}")
+    try:
+        await relay(websocket, viewer.port)  # the reviewer drives the timeline: not watch-only
+    finally:
+        asyncio.get_running_loop().create_task(_close_when_left(reviews, view, viewer))
+
+
+async def _close_when_left(reviews, view: str, viewer) -> None:
+    """Close a view once its page has gone (closed, reloaded): after VIEW_GRACE_S with no client, so that
+    viser's client, which reconnects after a dropped connection, finds its view still there."""
+    await asyncio.sleep(VIEW_GRACE_S)
+    if viewer.client_count == 0:
+        await asyncio.to_thread(reviews.close, view)
 
 
 @router.get("/api/recordings/{session_id}/annotations.csv", response_class=PlainTextResponse)

@@ -3,6 +3,7 @@ several reviewers stored in the study database and round-tripped through CSV, HT
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -90,14 +91,30 @@ def test_unknown_or_malformed_sessions_get_clear_4xx_errors(studio):
 
 def test_the_review_websocket_relays_the_scene_and_refuses_strangers(studio):
     client, _, _ = studio
-    assert client.get("/review/1", headers=EXP).status_code == 200
-    with client.websocket_connect(f"/review/1/ws?token={TOKEN}", subprotocols=["viser-v1.1.1"]) as ws:
+    page = client.get("/review/1", headers=EXP)
+    (path,) = re.findall(r'"(/review/1/ws/[\w-]+)"', page.text)
+    with client.websocket_connect(f"{path}?token={TOKEN}", subprotocols=["viser-v1.1.1"]) as ws:
         assert len(ws.receive_bytes()) > 0  # viser's first frames: the scene and the panels
     from starlette.websockets import WebSocketDisconnect
 
-    url = "/review/1/ws?token=wrong-token-wrong"
-    with pytest.raises(WebSocketDisconnect), client.websocket_connect(url, subprotocols=["viser-v1.1.1"]):
-        pass
+    for url in (f"{path}?token=wrong-token-wrong", f"/review/1/ws/not-a-view?token={TOKEN}"):
+        with pytest.raises(WebSocketDisconnect), client.websocket_connect(url, subprotocols=["viser-v1.1.1"]):
+            pass
+
+
+def test_each_page_gets_a_timeline_of_its_own(studio):
+    client, app, _ = studio
+    client.get("/review/1", params={"reviewer": "ana"}, headers=EXP)
+    ana = app.state.reviews.get(1)
+    client.get("/review/1", params={"reviewer": "ben"}, headers=EXP)
+    ben = app.state.reviews.get(1)
+    assert ana is not ben and ana.port != ben.port
+    ana.seek(2.0)
+    ben.seek(0.5)
+    assert (ana.t, ben.t) == (2.0, 0.5)
+    assert (ana.annotations.default_reviewer, ben.annotations.default_reviewer) == ("ana", "ben")
+    assert ana.panels.reviewer.value == "ana"
+    assert client.get("/review/1", params={"reviewer": "x" * 65}, headers=EXP).status_code == 422
 
 
 def test_annotations_of_several_reviewers_round_trip_through_csv(studio, tmp_path):
