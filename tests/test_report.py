@@ -218,3 +218,14 @@ def test_wilson_intervals_match_reference_values():
     assert wilson_interval(0, 0) == (0.0, 1.0)
     with pytest.raises(ValueError, match="within 0..n"):
         wilson_interval(5, 4)
+
+
+def test_dyad_report_finds_a_study_of_the_studios_data_folder_by_name(runs, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert dyad(["report", "demo-seed0-run0"]) == 2  # no ./data yet
+    assert "no ./data/dyad.db" in capsys.readouterr().err
+    shutil.copytree(runs("demo"), tmp_path / "data")
+    assert dyad(["report", "demo-seed0-run0", "--format", "svg"]) == 0
+    page = tmp_path / "data" / "reports" / "demo-seed0-run0" / "report.html"
+    assert f"report: {Path('data/reports/demo-seed0-run0/report.html')}" in capsys.readouterr().out
+    assert page.is_file() and "demo-seed0-run0" in page.read_text() and ".svg" in page.read_text()
