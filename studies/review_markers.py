@@ -3,7 +3,8 @@
 Read from what the recording holds: study events (episode start and end, with outcome and reward), the
 participant's inputs (a grab of a robot link is a `grab`, kinesthetic teaching; a grab of one of the
 scene's objects is a `hand-over`; showing the card is `card`) and the learner's decisions (a decision
-named after a gesture is `gesture`; a `reward` decision, or an episode end with non-zero reward, is
+named after a gesture is `gesture`, and so is one to look at the person, ST(human), the communicative
+half of seed 000's gaze and pointing; a `reward` decision, or an episode end with non-zero reward, is
 `reward`).
 """
 
@@ -14,6 +15,9 @@ from dataclasses import dataclass
 from typing import Any
 
 MARKER_KINDS = ("episode_start", "episode_end", "grab", "hand-over", "card", "gesture", "reward")
+# Seed 000's gestures are sequences of SEARCH-TRACK(human) with ST(obj) (gaze) or a failed RG(obj)
+# (pointing): turning to the person is the communicative half of either, so it marks one.
+GESTURE_ACTIONS = {"st_human": "ST(human), looks at the person"}
 GESTURE_WORDS = frozenset({"gaze", "point", "pointing", "gesture", "look"})  # whole words of a decision name
 
 
@@ -55,9 +59,12 @@ def markers_of(events: list, decisions: list, inputs: list, scenario: str) -> li
             out.append(Marker(i.t, "card", f"card {i.data.get('colour', '')}".strip()))
     for d in decisions:
         name = str(d.data.get("decision", ""))
+        action = str((d.data.get("details") or {}).get("action", ""))
         if name == "reward":
             out.append(Marker(d.t, "reward", "learner: reward"))
         elif GESTURE_WORDS.intersection(re.split(r"[^a-z]+", name.lower())):
             out.append(Marker(d.t, "gesture", f"learner: {name}"))
+        elif action in GESTURE_ACTIONS:
+            out.append(Marker(d.t, "gesture", f"learner: {GESTURE_ACTIONS[action]}"))
     out.sort(key=lambda m: m.t)  # stable: at one instant, events, then inputs, then decisions, in file order
     return out

@@ -205,3 +205,40 @@ def test_a_file_without_message_indexes_is_indexed_by_walking_its_chunks(demo, t
         np.testing.assert_array_equal(b.joint_states()[1], a.joint_states()[1])
         np.testing.assert_array_equal(b.drag_times, a.drag_times)
         assert len(a.drag_times) > 100 and not any(i.data["kind"] == "drag" for i in a.inputs)
+
+
+def test_markers_name_hand_overs_grabs_cards_gestures_and_rewards():
+    from studies.review_index import Timed
+    from studies.review_markers import markers_of
+
+    events = [
+        Timed(0.0, {"event": "episode_start", "phase": "gaze", "trial": 0}),
+        Timed(
+            9.0, {"event": "episode_end", "phase": "gaze", "trial": 0, "details": {"outcome": "helped", "reward": 1.0}}
+        ),
+        Timed(9.0, {"event": "episode_start", "phase": "gaze", "trial": 1}),
+    ]
+    inputs = [
+        Timed(1.0, {"kind": "grab", "body": "red_can"}),
+        Timed(2.0, {"kind": "grab", "body": "katana_link5"}),
+        Timed(3.0, {"kind": "show_card", "colour": "white"}),
+    ]
+    decisions = [
+        Timed(4.0, {"decision": "decision", "details": {"action": "st_human"}}),
+        Timed(5.0, {"decision": "pointing_started", "details": {}}),
+        Timed(6.0, {"decision": "waypoint_reached", "details": {}}),  # "point" inside a word is no gesture
+        Timed(7.0, {"decision": "reward", "details": {"reward": True}}),
+    ]
+    marks = markers_of(events, decisions, inputs, "katana_pick_place")
+    assert [(m.t, m.kind) for m in marks] == [
+        (0.0, "episode_start"),
+        (1.0, "hand-over"),
+        (2.0, "grab"),
+        (3.0, "card"),
+        (4.0, "gesture"),
+        (5.0, "gesture"),
+        (7.0, "reward"),
+        (9.0, "episode_end"),
+        (9.0, "reward"),
+        (9.0, "episode_start"),  # at one instant, in the order they happened
+    ]
