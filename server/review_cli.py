@@ -16,13 +16,18 @@ from pathlib import Path
 
 def find_session(path: Path):
     """(database, session id) of the study database that holds this recording, else (None, None)."""
+    from studies.errors import StorageError
     from studies.storage import open_database
 
     for folder in (path.parent, path.parent.parent):
         db_path = folder / "dyad.db"
         if not db_path.exists():
             continue
-        db = open_database(f"sqlite:///{db_path.resolve()}")
+        try:
+            db = open_database(f"sqlite:///{db_path.resolve()}")
+        except StorageError as exc:  # e.g. an older schema: review the file, without annotations
+            print(f"dyad review: annotations off, {db_path} cannot be used: {exc}", file=sys.stderr)
+            continue
         for status in ("completed", "aborted", "recovered"):
             for row in db.sessions_with_status(status):
                 if row.mcap_path and Path(row.mcap_path).resolve() == path.resolve():
