@@ -168,7 +168,7 @@ def instructions(request: Request, study: StudyName, studies: Service):
 def open_session(request: Request, study: StudyName, studies: Service):
     info = studies.study(study)
     e = studies.enrollment(info, _token(request))
-    return {"viewer": studies.open_session(info, e, f"/study/{study}/complete")}
+    return {"viewer": studies.open_session(info, e)}
 
 
 @router.get("/session", summary="Back to the live session (resumed from the last checkpoint if it ended)")
@@ -179,7 +179,7 @@ def session(request: Request, study: StudyName, studies: Service):
         return RedirectResponse(f"/study/{study}/instructions", 303, headers=_PAGE)
     if e.state == "completed":
         return RedirectResponse(f"/study/{study}/complete", 303, headers=_PAGE)
-    return RedirectResponse(studies.open_session(info, e, f"/study/{study}/complete"), 303, headers=_PAGE)
+    return RedirectResponse(studies.open_session(info, e), 303, headers=_PAGE)
 
 
 @router.get("/complete", response_class=HTMLResponse, summary="The completion page (the code, once saved)")

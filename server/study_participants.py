@@ -187,7 +187,7 @@ class StudyParticipants:
         held = self._live.get(enrollment_id)
         return None if held is None or not self._alive(enrollment_id) else self.registry.get(held[0])
 
-    def open_session(self, info: StudyInfo, e, finish_url: str) -> str:
+    def open_session(self, info: StudyInfo, e) -> str:
         """The viewer path of the participant's live session: the open one, or a new one (resumed)."""
         with self._lock:
             if self._alive(e.id):
@@ -197,7 +197,9 @@ class StudyParticipants:
                 raise StudyPathError(409, "your session is complete: see the completion page")
             code = self.records.db.get_participant(e.participant_id).code  # P01, or P01.2 on a reclaimed slot
             slot = dataclasses.replace(info.schedules[e.slot], code=code)  # so the logs name them as the rows do
-            options: dict[str, Any] = {"participant_id": e.participant_id, "finish_url": finish_url, "schedule": slot}
+            pages = f"/study/{info.name}"  # server/participant_routes.py
+            options: dict[str, Any] = {"participant_id": e.participant_id, "schedule": slot}
+            options.update(finish_url=f"{pages}/complete", leave_url=f"{pages}/instructions")
             options.update(self._start_point(info, e))
             try:
                 entry, token = self.registry.create(

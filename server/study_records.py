@@ -47,8 +47,10 @@ class StudyPlan:
     start_from: Path | None = None
     # with start_from, a resume: its world state too, and the schedule's episode to start at,
     resume_at: int | None = None
-    # and where the viewer's panel sends them once every episode ran (the completion page).
+    # and where the viewer's panel sends them once every episode ran (the completion page), or any time
+    # they want to step out or withdraw (the instructions page).
     finish_url: str | None = None
+    leave_url: str | None = None
 
     @property
     def study_name(self) -> str:

@@ -95,7 +95,10 @@ class StudyLiveSession(LiveSession):
         return world
 
     def _viewer_options(self) -> dict[str, Any]:
-        return {"instructions": self.plan.protocol.instructions, "on_ready": self.ready if self.plan.paced else None}
+        instructions = self.plan.protocol.instructions
+        if self.plan.leave_url:  # a participant who joined through a study link can step out, or withdraw
+            instructions += f"\n\n[Step out of the session, or withdraw from the study]({self.plan.leave_url})"
+        return {"instructions": instructions, "on_ready": self.ready if self.plan.paced else None}
 
     def _loop(self) -> None:
         while self.state == "ready" and not self._stop.is_set():

@@ -75,6 +75,7 @@ def test_link_consent_instructions_session_completion_code(tmp_path):
         viewer = client.post(f"/study/{STUDY}/session").json()["viewer"]
         sid, token, live = live_of(client, viewer)
         assert client.get(viewer).status_code == 200  # the 3D viewer page
+        assert f"]({'/study/' + STUDY}/instructions)" in live.viewer._instructions  # step out, or withdraw
         for k in range(3):
             play_round(client, sid, token)
             if k < 2:
