@@ -242,3 +242,38 @@ def test_markers_name_hand_overs_grabs_cards_gestures_and_rewards():
         (9.0, "reward"),
         (9.0, "episode_start"),  # at one instant, in the order they happened
     ]
+
+
+@pytest.mark.parametrize("scenario", ["katana_pick_place", "dexter_table", "dexter_gestures"])
+def test_every_scenario_is_rebuilt_from_its_recording_alone(scenario, tmp_path):
+    from sim.scenarios import SCENARIOS
+    from sim.world import World, WorldConfig
+    from studies.session_log import LogRates, SessionLog
+
+    world = World(WorldConfig(render_cameras=False))
+    path = tmp_path / f"{scenario}.mcap"
+    try:
+        obs = world.reset(scenario, 0)
+        geoms = world.geometry()
+        with SessionRecorder.open(path, {"session_id": "s", "scenario": scenario}) as rec:
+            log = SessionLog(rec, world, "P01", "none", LogRates())
+            log.scene()
+            history = {}
+            for _ in range(30):
+                obs = world.step({})
+                log.tick(obs)
+                history[round(obs.time, 6)] = {p.name: p.pos.copy() for p in world.poses()}
+    finally:
+        world.close()
+    index = TimelineIndex.open(path)
+    assert index.robot == SCENARIOS[scenario].robot
+    assert {g.body for g in index.geoms} == {g.body for g in geoms}
+    shown = {p.name: p.pos for p in index.poses_at(index.end)}
+    for name, pos in history[round(index.pose_time_at(index.end), 6)].items():
+        np.testing.assert_array_equal(shown[name], pos)  # the world's poses when the last /tf was written
+    viewer = ReviewViewer(index, port=8664)
+    try:
+        assert viewer.scene.camera == describe_recording(index).camera
+        assert viewer.seek(index.end) == index.end
+    finally:
+        viewer.close()
