@@ -6,7 +6,7 @@ Prolific ids, the consent record and the enrollment, both written durably) and h
 access token (a cookie; only its SHA-256 is stored). Then the instructions, then the live session (a
 paced study session of the participant's slot, `StudyLiveSession`), then the completion page, whose
 code is issued only once the session's row is `completed`, which the session marks after its MCAP file
-is closed, and the file's footer is there on disk.
+is closed, and the file's footer is there and fsynced to the disk.
 
 Coming back: while the live session is open, the same one (a reload of the viewer needs nothing from
 here); once it has ended (a restart of the studio, a stop), a new live session resumes from the last
@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import datetime as dt
 import logging
+import os
 import secrets
 import shutil
 import threading
@@ -69,6 +70,20 @@ def recording_closed(path: str | Path | None) -> bool:
             return False
         f.seek(-len(MCAP_MAGIC), 2)
         return f.read() == MCAP_MAGIC
+
+
+def fsync_file(path: str | Path) -> None:
+    """Push a closed file (and its directory entry) to the disk before anyone is told it is saved."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    fd = os.open(Path(path).parent, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 class StudyParticipants:
@@ -149,6 +164,7 @@ class StudyParticipants:
             e = db.get_enrollment(e.id)
             if e.state == "completed":
                 return e
+            fsync_file(row.mcap_path)  # the rows are committed (synchronous=FULL below); the recording too
             code = secrets.token_hex(4).upper()
             e = db.update_enrollment(
                 e.id, durable=True, state="completed", completion_code=code, completed_at=self.clock()
