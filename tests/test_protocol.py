@@ -313,3 +313,9 @@ def test_a_bad_world_section_names_file_key_and_allowed_values(tmp_path, case):
     message = str(info.value)
     assert str(path) in message and f": {key}: " in message and allowed in message, message
     assert info.value.key == key
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).parent / "protocols").glob("*.toml")), ids=lambda p: p.stem)
+def test_the_test_protocols_load_and_compile(path):
+    p = load_protocol(path)
+    assert compile_schedule(p).participants and parse_protocol(p.to_dict(), p.source) == p

@@ -1,0 +1,231 @@
+"""Seed 001's stage 3 live: a participant in a real headless Chromium is the teacher. The control-basis
+learner looks at the empty table, then finds a ball beyond its reach and starts to reach for it; the
+participant drags the ball closer with the mouse, and the robot sees where it now lies.
+
+The studio runs in a real uvicorn (as in test_browser_live) with the test protocol
+tests/protocols/declarative_live.toml (one look at the empty table, one stage-3 trial, 160 x 120
+cameras). One page load. What is asserted comes from the world, the session's database rows and its
+MCAP recording: the ball lay beyond the measured reach limit, the person's drag brought it within it,
+and the learner's own triangulation of the ball at the end of the trial says so too.
+"""
+
+from __future__ import annotations
+
+import socket
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+PROTOCOLS = Path(__file__).resolve().parent / "protocols"
+SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshots" / "live_declarative.png"
+TOKEN = "experimenter-token-for-the-declarative-browser-test"
+EXP = {"Authorization": f"Bearer {TOKEN}"}
+SEED = 2  # with it the fresh learner's first actions are SEARCH-TRACK, then REACH (the run is deterministic
+# until the person acts: simulated time, seeded learner)
+DRAG_M = 0.62  # [m] along the screen's horizontal, towards the robot: x falls by ~0.39 m, y by ~0.48 m
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+VIEWPORT = {"width": 1000, "height": 650}
+TIPS = tuple(f"{side}_hand_f{i}_tip" for side in ("left", "right") for i in (1, 2, 3))  # the fingertips
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not CHROMIUM.exists(), reason="!!! /usr/bin/chromium MISSING: BROWSER TESTS NOT RUN"),
+]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def project(point, camera, width: float, height: float) -> tuple[float, float]:
+    """Pixel of a world point through viser's initial camera (pinhole; fov vertical, in radians)."""
+    eye, target, up = (np.asarray(v, dtype=float) for v in (camera.position, camera.look_at, camera.up))
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, forward)
+    rel = np.asarray(point, dtype=float) - eye
+    x, y, z = rel @ right, rel @ true_up, rel @ forward
+    focal = (height / 2) / np.tan(camera.fov / 2)
+    return width / 2 + focal * x / z, height / 2 - focal * y / z
+
+
+def wait_for(predicate, timeout: float, what: str):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def studio():
+    import uvicorn
+
+    from server.app import create_app
+    from server.serve import uvicorn_config
+    from server.settings import Settings
+
+    settings = Settings(
+        experimenter_token=TOKEN,
+        data_dir=tempfile.mkdtemp(),
+        protocol_dir=PROTOCOLS,
+        port=free_port(),
+        viser_port_start=8740,
+    )
+    app = create_app(settings)
+    server = uvicorn.Server(uvicorn_config(app, settings, log_level="warning"))
+    thread = threading.Thread(target=server.run, name="uvicorn-declarative", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
+        time.sleep(0.05)
+    try:
+        yield f"http://127.0.0.1:{settings.port}", app
+    finally:
+        server.should_exit = True
+        thread.join(20)
+        assert not thread.is_alive(), "uvicorn did not stop"
+
+
+def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(studio):
+    from playwright.sync_api import sync_playwright
+
+    from sim.reach import reach_limit
+    from studies.recording.reader import SessionReader
+    from studies.storage import open_database
+
+    base, app = studio
+    reach = reach_limit()  # measured from the world's model [m]
+    r = httpx.post(f"{base}/api/sessions", json={"protocol": "declarative_live", "seed": SEED}, headers=EXP, timeout=60)
+    assert r.status_code == 201, r.text
+    created = r.json()
+    sid = created["id"]
+    live = app.state.registry.get(sid).live
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport=VIEWPORT)
+        try:
+            assert page.goto(created["participant_url"]).status == 200
+            page.get_by_text("Show white card").wait_for(timeout=30_000)
+            wait_for(lambda: live.status()["viewer_clients"] == 1, 10, "the relayed viewer client")
+            for close in page.locator("button.mantine-Notification-closeButton").all():
+                close.click()  # the "software WebGL" notice would cover the scene
+            assert httpx.post(f"{base}/api/sessions/{sid}/start", headers=EXP, timeout=30).status_code == 200
+
+            # The look at the empty table, then the trial: the robot finds the ball and starts to reach.
+            def reaching():
+                study = live.status()["study"]
+                return study["phase"] == "stage3" and study["learner_status"] == "reaching for the ball"
+
+            wait_for(reaching, 40, "the robot to reach for the ball in the stage-3 trial")
+            ball = np.array(live.body_positions()["ball"])
+            assert ball[0] > reach + 0.1, (ball, reach)  # beyond reach, where the protocol put it
+            assert live.status()["present"]  # the person is at the table
+
+            # Drag the ball with the mouse, left along the screen: on viser's camera-facing drag plane
+            # that is along the table, towards the robot (the pointer path is projected from the world).
+            canvas = page.locator("canvas").first.bounding_box()
+            camera = live.viewer.scene.camera
+            forward = np.subtract(camera.look_at, camera.position)
+            right = np.cross(forward, camera.up)
+            right /= np.linalg.norm(right)
+            x0, y0 = project(ball, camera, canvas["width"], canvas["height"])
+            x1, y1 = project(ball - DRAG_M * right, camera, canvas["width"], canvas["height"])
+            ox, oy = canvas["x"], canvas["y"]
+            page.mouse.move(ox + x0, oy + y0)
+            page.mouse.down()
+            for s in np.linspace(0.0, 1.0, 21)[1:]:
+                page.mouse.move(ox + x0 + s * (x1 - x0), oy + y0 + s * (y1 - y0))
+                time.sleep(0.05)
+            wait_for(lambda: live.status()["holding"] == "ball", 5, "the grab to reach the world")
+            within = lambda: live.body_positions()["ball"][0] < reach - 0.1  # noqa: E731
+            wait_for(within, 5, f"the ball to come within reach (at {live.body_positions()['ball']})")
+            time.sleep(0.3)
+            page.mouse.up()
+            wait_for(lambda: live.status()["holding"] is None, 5, "the release")
+            brought = np.array(live.body_positions()["ball"])
+            time.sleep(1.0)  # the robot goes on reaching, now for a ball it can get
+            SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+            page.screenshot(path=str(SCREENSHOT))
+
+            # The trial ends (the learner's outcome: a grasp, or its action budget) and the session with it.
+            # Meanwhile the robot's hand goes to where the ball now lies (it saw it there).
+            gap = []
+
+            def trial_over() -> bool:
+                pos = live.body_positions()
+                gap.append(min(np.linalg.norm(np.subtract(pos[h], pos["ball"])) for h in TIPS))
+                return len(live.status()["study"]["results"]) == 2
+
+            wait_for(trial_over, 30, "the stage-3 trial to end")
+        finally:
+            page.close()
+            browser.close()
+    study = live.status()["study"]
+    httpx.post(f"{base}/api/sessions/{sid}/stop", headers=EXP, timeout=30)
+    assert brought[0] < reach - 0.05 and 0.0 < brought[1] < 0.45, brought  # within reach, still on its left
+    assert live.status()["inputs"]["rejected"] == 0
+
+    # The learner saw it: its own triangulation of the ball, in the trial's episode row.
+    db = open_database(app.state.settings.database_url)
+    try:
+        rows = {e.phase: e for e in db.episodes_of(study["db_session"])}
+    finally:
+        db.close()
+    assert rows["background"].outcome == "background_learned"
+    trial = rows["stage3"]
+    # Its fingertips touched the ball (radius 0.064 m) where the person had put it: the reach went to the
+    # learner's own triangulation of the ball, the only place it knows the ball from.
+    assert min(gap) < 0.1, min(gap)
+    assert trial.outcome in ("grasped", "action_budget"), trial.outcome
+    assert trial.data["actions"][:2] == ["search_track", "reach"]
+    assert trial.data["other_area"] > 0.01  # the person across the table is in the robot's view
+
+    # The recording has the person's hand on the ball and the learner's decisions.
+    with SessionReader(study["mcap"]) as rec:
+        inputs = [m.data for m in rec.messages(["/human_inputs"])]
+        decisions = [m.data["details"] for m in rec.messages(["/learner/decisions"])]
+    kinds = [i["kind"] for i in inputs]
+    assert kinds[0] == "grab" and inputs[0]["body"] == "ball" and kinds[-1] == "release" and "drag" in kinds
+    assert [d.get("action") for d in decisions if "action" in d][:2] == ["search_track", "reach"]
+
+
+def test_the_declarative_protocol_runs_live_in_its_own_world(studio):
+    """The study's own protocol as a live session: its [world] (320 x 240 cameras) and its learner,
+    stepping at real time, the robot looking at the empty table first (no browser needed for this)."""
+    base, app = studio
+    r = httpx.post(f"{base}/api/sessions", json={"protocol": "declarative", "start": True}, headers=EXP, timeout=60)
+    assert r.status_code == 201, r.text
+    sid = r.json()["id"]
+    live = app.state.registry.get(sid).live
+    try:
+        wait_for(lambda: live.status()["sim_time"] > 1.0, 20, "the session to step")
+        study = live.status()["study"]
+        assert (study["protocol"], study["learner"], study["phase"]) == ("declarative", "control_basis", "background")
+        assert study["learner_status"] == "looking at the empty table" and study["db_status"] == "running"
+        config = live.world.config
+        assert (config.image_width, config.image_height, config.camera_rate_hz) == (320, 240, 10.0)
+    finally:
+        httpx.post(f"{base}/api/sessions/{sid}/stop", headers=EXP, timeout=30)
+    assert live.status()["study"]["db_status"] == "aborted"
