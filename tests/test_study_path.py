@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from sqlalchemy import text
 from study_path_helpers import (
+    EXP,
     PID,
     join_and_consent,
     live_of,
@@ -103,6 +104,15 @@ def test_link_consent_instructions_session_completion_code(tmp_path):
         r = client.get(f"/study/{STUDY}/join", follow_redirects=False)
         assert r.status_code == 303 and r.headers["location"] == f"/study/{STUDY}/complete"
         wait_for(lambda: not live.alive, 15, "the finished session to close")
+
+        # The next participant takes slot P02; the protocol carries the learner over from P01's session.
+        client.cookies.clear()
+        join_and_consent(client, STUDY, pid="bbbbbbbbbbbbbbbbbbbbbbb2")
+        sid2, _, _ = live_of(client, client.post(f"/study/{STUDY}/session").json()["viewer"])
+        study = wait_for(lambda: study_status(client, sid2)["study"], 10, "the second session")
+        assert study["participant"] == "P02"
+        assert study["learner_state"] == f"carried over from {st['study']['study']}_P01_s{row.id}.npz"
+        client.post(f"/api/sessions/{sid2}/stop", headers=EXP)
 
 
 def test_a_reload_resumes_the_same_session_and_a_restart_resumes_from_the_checkpoint(tmp_path):
