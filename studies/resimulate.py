@@ -46,6 +46,7 @@ class ResimReport:
     first_divergence_s: float | None = None  # session time of the first sample that differs
     outcomes_recorded: list[str] = field(default_factory=list)
     outcomes_resimulated: list[str] = field(default_factory=list)
+    learner_carried_from: str | None = None  # the checkpoint the learner's state was loaded from
 
     @property
     def identical(self) -> bool:
@@ -127,7 +128,6 @@ def resimulate(recording: str | Path, out: str | Path, learner_config: dict[str,
 
     from sim.world import World
     from studies.clock import FastClock
-    from studies.learners import make_learner
     from studies.protocol import LearnerSpec
     from studies.recording.writer import SessionRecorder
     from studies.runner import resolve_protocol, world_config_for
@@ -151,17 +151,13 @@ def resimulate(recording: str | Path, out: str | Path, learner_config: dict[str,
     ps = plan.get(str(meta["participant"]))
     if ps is None:
         raise StudiesError(f"participant {meta['participant']!r} is not in {protocol.name}'s schedule for seed {seed}")
-    if not ps.reset_learner and ps.index > 0:
-        raise StudiesError(
-            f"{ps.code}'s learner carries over from the previous participants; re-simulate from the first one"
-        )
     overrides = dict(learner_config or {})
     if overrides:
         config = {**dict(protocol.learner.config), **overrides}
         protocol = replace(
             protocol, learner=LearnerSpec(protocol.learner.kind, protocol.learner.carry_across_participants, config)
         )
-    learner = make_learner(protocol, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(ps.index, 8))))
+    learner, carried_from = _learner_for(protocol, seed, list(plan.values()), ps, recording.parent, str(meta["study"]))
     world = World(world_config_for(protocol))
     world.reset(protocol.scenario, 0)  # as `dyad run` does before its first session (the model hash)
     person = ReplayParticipant(ps.code, episodes, inputs, world.config.control_dt)
@@ -181,10 +177,37 @@ def resimulate(recording: str | Path, out: str | Path, learner_config: dict[str,
     finally:
         world.close()
     report = ResimReport(str(recording), str(out), ps.code, overrides, person.replayed)
+    report.learner_carried_from = carried_from
     report.outcomes_recorded = outcomes
     report.outcomes_resimulated = [r.outcome for r in results]
     _compare_joints(recording, out, report)
     return report
+
+
+def _learner_for(protocol, seed: int, participants: list, ps, folder: Path, study: str):
+    """The participant's learner as `dyad run` made it: fresh from the seeded generator of the participant
+    that started its chain, and, when it carried over from earlier participants, loaded with the state the
+    previous one left (their checkpoint, written at their last episode end). (learner, checkpoint or None).
+
+    The generator's state is not in a checkpoint: a learner that draws random numbers restarts its draws,
+    so a carried-over stochastic learner may diverge; a deterministic one reproduces."""
+    from studies.checkpoint import Checkpoint
+    from studies.learners import make_learner
+
+    position = next(i for i, p in enumerate(participants) if p.code == ps.code)
+    start = next(p for p in reversed(participants[: position + 1]) if p.reset_learner or p is participants[0])
+    learner = make_learner(protocol, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(start.index, 8))))
+    if start is ps:
+        return learner, None
+    previous = participants[position - 1]
+    path = folder / "checkpoints" / f"{study}_{previous.code}.npz"
+    if not path.is_file():
+        raise StudiesError(
+            f"{ps.code}'s learner carries over from {previous.code}: re-simulating needs {path}, the checkpoint "
+            f"{previous.code}'s session left (or re-simulate from {start.code})"
+        )
+    learner.load_state_dict(Checkpoint.load(path).learner)
+    return learner, str(path)
 
 
 def _compare_joints(recording: Path, out: Path, report: ResimReport) -> None:

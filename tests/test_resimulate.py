@@ -87,3 +87,15 @@ def test_recordings_that_cannot_be_rerun_as_they_were_are_refused(demo, tmp_path
         pass
     with pytest.raises(StudiesError, match="only `dyad run` sessions"):
         resimulate(bare, tmp_path / "out2.mcap")
+
+
+def test_a_learner_carried_over_from_the_previous_participant_is_loaded_from_their_checkpoint(tmp_path):
+    out = tmp_path / "run"
+    run_protocol("demo", 0, out, participants=2, progress=False)  # demo's learner carries across participants
+    second = next(out.glob("*_P02_*.mcap"))
+    report = resimulate(second, tmp_path / "p02.mcap")
+    assert report.learner_carried_from.endswith("_P01.npz")
+    assert report.identical and report.joint_samples > 100
+    next(out.glob("checkpoints/*_P01.npz")).unlink()
+    with pytest.raises(StudiesError, match="carries over from P01"):
+        resimulate(second, tmp_path / "p02b.mcap")
