@@ -106,3 +106,20 @@ def review_main(file: str, host: str = "127.0.0.1", port: int = 8010, salvage: b
         if app.state.review_db is not None:
             app.state.review_db.close()
     return 0
+
+
+def export_main(file: str, page: str, start: float | None, end: float | None, fps: float) -> int:
+    """`dyad review FILE --export PAGE.html [--start S --end E --fps F]`: the playback page, no server."""
+    from server.review_export import export_html
+    from studies.recording.errors import RecordingError
+    from studies.review_index import TimelineIndex
+
+    try:
+        with TimelineIndex.open(file) as index:
+            html = export_html(index, start, end, fps)
+    except (RecordingError, ValueError, OSError) as exc:
+        print(f"dyad review: {exc}", file=sys.stderr)
+        return 2
+    Path(page).write_text(html, encoding="utf-8")
+    print(f"{page}: {len(html) / 1e6:.1f} MB")
+    return 0

@@ -57,4 +57,5 @@ def export_html(
                 viewer.publish(poses)
         return serializer.as_html()
     finally:
-        viewer.close()
+        with contextlib.redirect_stdout(io.StringIO()):  # viser announces its stop
+            viewer.close()

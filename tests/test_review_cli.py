@@ -93,3 +93,17 @@ def test_a_cut_off_file_is_refused_until_salvaged(run, tmp_path, capsys):
                 assert viewer.index.recovered and viewer.index.end < reader.time_range()[1]
     finally:
         app.state.reviews.close_all()
+
+
+def test_export_writes_a_self_contained_page_of_an_interval(run, tmp_path):
+    from server.review_cli import export_main
+
+    path = sorted(run.glob("*.mcap"))[0]
+    page = tmp_path / "share.html"
+    assert export_main(str(path), str(page), 0.5, 1.5, 5.0) == 0
+    html = page.read_text()
+    assert "__VISER_EMBED_DATA__" in html and html.lstrip().lower().startswith("<!doctype html")
+    assert export_main(str(path), str(tmp_path / "bad.html"), 3.0, 1.0, 5.0) == 2
+    assert not (tmp_path / "bad.html").exists()
+    args = build_parser().parse_args(["review", "x.mcap", "--export", "p.html", "--start", "1", "--end", "2"])
+    assert (args.export, args.start, args.end, args.fps) == ("p.html", 1.0, 2.0, 10.0)
