@@ -78,23 +78,6 @@ def _serve(args: argparse.Namespace) -> int:
 def _review(args: argparse.Namespace) -> int:
     from server.review_cli import review_main
 
-    return review_main(args.file, host=args.host, port=args.port, salvage=args.salvage)
-
-
-def _resim(args: argparse.Namespace) -> int:
-    from studies.errors import StudiesError
-    from studies.resimulate import resimulate_main
-
-    try:
-        return resimulate_main(args.file, args.out, args.config)
-    except StudiesError as exc:
-        print(f"dyad resim: {exc}", file=sys.stderr)
-        return 2
-
-
-def _review(args: argparse.Namespace) -> int:
-    from server.review_cli import review_main
-
     if args.export:
         from server.review_cli import export_main
 
@@ -142,17 +125,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_report)
     p = sub.add_parser("protocols", help="list the study protocols")
     p.set_defaults(func=_protocols)
-    p = sub.add_parser("review", help="serve a recorded session (.mcap) for review and print its URL")
-    p.add_argument("file", help="the session's MCAP file")
-    p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, default=8010)
-    p.add_argument("--salvage", action="store_true", help="repair a file cut off by a crash first (in place)")
-    p.set_defaults(func=_review)
-    p = sub.add_parser("resim", help="re-run a recording's human inputs through the world and learner")
-    p.add_argument("file", help="the session's MCAP file")
-    p.add_argument("--out", required=True, help="the re-simulated session's MCAP file")
-    p.add_argument("--config", default=None, help="JSON (or a .json file) of learner config overrides: an ablation")
-    p.set_defaults(func=_resim)
     p = sub.add_parser("review", help="serve a recorded session (.mcap) for review and print its URL")
     p.add_argument("file", help="the session's MCAP file")
     p.add_argument("--host", default="127.0.0.1")
