@@ -6,7 +6,8 @@ The studio runs in a real uvicorn (as in test_browser_live) with the test protoc
 tests/protocols/declarative_live.toml (one look at the empty table, one stage-3 trial, 160 x 120
 cameras). One page load. What is asserted comes from the world, the session's database rows and its
 MCAP recording: the ball lay beyond the measured reach limit, the person's drag brought it within it,
-and the learner's own triangulation of the ball at the end of the trial says so too.
+and the robot's fingertips then touched it there (its reach goes to its own triangulation of the ball);
+the trial ended on the learner's own outcome with the person in its view.
 """
 
 from __future__ import annotations
