@@ -51,7 +51,9 @@ class ContextBoundary:
         return int(value <= self.threshold) if self.success_below else int(value > self.threshold)
 
     def to_dict(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+        """JSON-ready: a statistic not known (a boundary given, not fitted) is None."""
+        out = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        return {k: None if isinstance(v, float) and not np.isfinite(v) else v for k, v in out.items()}
 
 
 def find_context(
@@ -154,13 +156,17 @@ class SubMDP:
         if learn:
             self.q.update(s, a, r, s2, terminal=goal)
 
-    def greedy_policy(self, start: State, max_len: int = 6) -> list[str]:
-        """The greedy actions from `start` along each pair's most frequent successor."""
+    def greedy_policy(self, start: State, max_len: int = 6, through_goal: bool = False) -> list[str]:
+        """The greedy actions from `start` along each pair's most frequent successor; with `through_goal`,
+        along the most frequent successor other than the goal (the cycle the policy keeps up while the
+        goal has not come, 000 Figs. 5 and 9)."""
         s, out = tuple(start), []
         for _ in range(max_len):
             a = self.q.greedy(s)
             out.append(a)
-            seen = self.successors.get((s, a))
+            seen = Counter(self.successors.get((s, a), {}))
+            if through_goal:
+                seen.pop("goal", None)
             if not seen:
                 break
             nxt = seen.most_common(1)[0][0]

@@ -43,10 +43,33 @@ def _control_basis(protocol: Protocol, rng: np.random.Generator) -> Learner:
     return ControlBasisLearner(kinematics, rng, config_from_mapping(protocol.learner.config))
 
 
+def _prospective(protocol: Protocol, rng: np.random.Generator) -> Learner:
+    """Seed 000's learner: REACHGRAB repaired by prospective learning (gaze, pointing)."""
+    from learning.gesture_config import gesture_config_from_mapping
+    from learning.gesture_learner import GestureLearner
+
+    kinematics = _control_basis_kinematics(protocol)
+    return GestureLearner(kinematics, rng, gesture_config_from_mapping(protocol.learner.config))
+
+
+def _control_basis_kinematics(protocol: Protocol):
+    import tempfile
+    from pathlib import Path
+
+    from learning.kinematics import RobotKinematics
+    from sim.robots import robot_mjcf
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"{protocol.robot}.xml"
+        path.write_text(robot_mjcf(protocol.robot))
+        return RobotKinematics(str(path))
+
+
 LEARNERS: dict[str, Callable[[Protocol, np.random.Generator], Learner]] = {
     "scripted": _scripted,
     "cognitive_map": _cognitive_map,
     "control_basis": _control_basis,
+    "prospective": _prospective,
 }
 
 

@@ -81,10 +81,22 @@ def _dexter_teacher(code: str, rng: np.random.Generator, dt: float = 0.01):
     return DexterTeacher(code, rng, dt)
 
 
+def _gesture(profile: str):
+    def make(code: str, rng: np.random.Generator, dt: float = 0.01):
+        from studies.gesture_participants import GestureParticipant, NaivePerson  # seed 000's people
+
+        return NaivePerson(code, rng, dt) if profile == "naive" else GestureParticipant(code, rng, dt, profile)
+
+    return make
+
+
 PROFILES: dict[str, Callable[..., object]] = {
-    "naive": Helper,
+    "naive": _gesture("naive"),  # the hand-over Helper, or seed 000's naive person where a phase says so
     "kinesthetic_teacher": _kinesthetic_teacher,
     "dexter_teacher": _dexter_teacher,
+    "knowledgeable": _gesture("knowledgeable"),
+    "robot_experienced": _gesture("robot_experienced"),
+    "bored_tester": _gesture("bored_tester"),
 }
 
 

@@ -35,6 +35,8 @@ def phase_outcomes(results: dict[str, list[EpisodeResult]]) -> dict[str, dict[st
 KEY_RESULTS: dict[str, str] = {
     "pick_and_place": "studies.results_pick_and_place:key_results",
     "declarative": "studies.results_declarative:key_results",
+    "gaze": "studies.results_gestures:key_results",
+    "pointing": "studies.results_gestures:key_results",
 }
 
 

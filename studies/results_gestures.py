@@ -1,0 +1,142 @@
+"""Key results of the `gaze` and `pointing` protocols (seed 000) for summary.json (docs/gestures.md).
+
+gaze: `greedy_policy` (000 Fig. 5), `test_success_rate` against `baseline` 0.25 with `test_success_ci95`
+(Wilson score interval, `test_success_ci95_method`) (Fig. 7), `success_rate_by_profile` (Fig. 8),
+`learning_curve` (Fig. 6). pointing: `training_episodes_to_policy`, `test_success_rate` (Fig. 10),
+`reused_skeleton_success_rate`, `greedy_policy` (Fig. 9). Both: `boundary_x_m`, the decision tree's
+boundary on the object's x, and the arm-length trials behind it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from typing import Any
+
+from studies.protocol import Protocol
+from studies.session import EpisodeResult
+
+BASELINE = 0.25  # one of four objects picked at random
+GAZE, POINTING = ("ST(human)", "ST(obj)"), ("ST(human)", "RG(obj)")
+
+
+def wilson(successes: int, n: int, z: float = 1.959964) -> list[float] | None:
+    """The Wilson score interval of a binomial proportion (95 % by default)."""
+    if n == 0:
+        return None
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return [round(centre - half, 6), round(centre + half, 6)]
+
+
+def alternates(policy: list[str], pair: tuple[str, str]) -> bool:
+    """The policy uses exactly the two actions of `pair`, never the same twice in a row."""
+    return (
+        len(policy) >= 2 and set(policy) == set(pair) and all(a != b for a, b in zip(policy, policy[1:], strict=False))
+    )
+
+
+def _rate(eps: list[EpisodeResult]) -> float | None:
+    judged = [r.success for r in eps if r.success is not None]
+    return round(sum(judged) / len(judged), 6) if judged else None
+
+
+def episodes_to_policy(train: list[EpisodeResult], stage: str, pair: tuple[str, str]) -> int | None:
+    """Training episodes until the greedy policy alternates `pair` and keeps doing so to the end."""
+    ok = [alternates(r.data.get("greedy_policy", {}).get(stage, []), pair) for r in train]
+    if not ok or not ok[-1]:
+        return None
+    k = len(ok)
+    while k > 0 and ok[k - 1]:
+        k -= 1
+    return k + 1
+
+
+def _by_phase(results: dict[str, list[EpisodeResult]]) -> dict[str, list[tuple[str, EpisodeResult]]]:
+    out: dict[str, list[tuple[str, EpisodeResult]]] = defaultdict(list)
+    for code, eps in results.items():
+        for r in eps:
+            out[r.phase].append((code, r))
+    return out
+
+
+def _curve(pairs: list[tuple[str, EpisodeResult]], per_subject: bool) -> list[float]:
+    """Mean reward per state transition (action) per episode index: over the phase's episodes in order,
+    or averaged over subjects by their episode index (000 Fig. 6)."""
+    rows: dict[int, list[float]] = defaultdict(list)
+    for k, (_, r) in enumerate(pairs):
+        n = max(1, len(r.data.get("actions", [])))
+        rows[r.index if per_subject else k].append(r.reward / n)
+    return [round(sum(v) / len(v), 6) for _, v in sorted(rows.items())]
+
+
+def key_results(protocol: Protocol, results: dict[str, list[EpisodeResult]], run: dict[str, Any]) -> dict[str, Any]:
+    phases = _by_phase(results)
+    learners = list(run.get("learners", {}).values())
+    learner = learners[-1] if learners else None
+    boundary = None if learner is None else learner.boundary
+    arm = [r for _, r in phases.get("arm_length", []) if r.outcome in ("touched", "failed")]
+    from sim.reach import reach_limit  # the world's own reach, measured on its model (ground truth)
+
+    out: dict[str, Any] = {
+        "baseline": BASELINE,
+        "reach_limit_m": round(reach_limit(), 4),
+        "boundary_x_m": None if boundary is None or boundary.feature != "obj_x" else round(boundary.threshold, 4),
+        "boundary": None if boundary is None else boundary.to_dict(),
+        "arm_length_trials": [
+            {
+                "x": (r.data.get("object_position") or [None])[0],
+                "touched": r.success,
+                "options": r.data.get("reparameterisation"),
+            }
+            for r in arm
+        ],  # fmt: skip
+    }
+    profiles = {code: getattr(p, "profile", None) for code, p in run.get("participants", {}).items()}
+    if protocol.name == "gaze":
+        test = [r for _, r in phases.get("gaze_test", [])]
+        wins = sum(bool(r.success) for r in test)
+        by_profile: dict[str, list[bool]] = defaultdict(list)
+        for code, r in phases.get("gaze_test", []):
+            by_profile[profiles.get(code) or "unknown"].append(bool(r.success))
+        test_subjects = {code for code, _ in phases.get("gaze_test", [])}
+        gaze_train = [r for _, r in phases.get("gaze_train", [])]
+        out.update(
+            {
+                "greedy_policy": None if learner is None else learner.greedy_policy("gaze"),
+                "test_success_rate": _rate(test),
+                "test_episodes": len(test),
+                "test_success_ci95": wilson(wins, len(test)),
+                "test_success_ci95_method": "Wilson score interval, 95 %",
+                "success_rate_by_profile": {k: round(sum(v) / len(v), 6) for k, v in sorted(by_profile.items())},
+                "subjects_by_profile": {
+                    k: sum(1 for c in test_subjects if profiles.get(c) == k) for k in sorted(by_profile)
+                },
+                "learning_curve": {
+                    "training": _curve(phases.get("gaze_train", []), per_subject=False),
+                    "test": _curve(phases.get("gaze_test", []), per_subject=True),
+                },
+                "training_episodes_to_policy": episodes_to_policy(gaze_train, "gaze", GAZE),
+            }
+        )  # fmt: skip
+    elif protocol.name == "pointing":
+        test = [r for _, r in phases.get("pointing_test", [])]
+        wins = sum(bool(r.success) for r in test)
+        train = [r for _, r in phases.get("pointing_train", [])]
+        out.update(
+            {
+                "greedy_policy": None if learner is None else learner.greedy_policy("pointing"),
+                "gaze_greedy_policy": None if learner is None else learner.greedy_policy("gaze"),
+                "training_episodes_to_policy": episodes_to_policy(train, "pointing", POINTING),
+                "training_episodes": len(train),
+                "test_success_rate": _rate(test),
+                "test_episodes": len(test),
+                "test_success_ci95": wilson(wins, len(test)),
+                "test_success_ci95_method": "Wilson score interval, 95 %",
+                "reused_skeleton_success_rate": _rate([r for _, r in phases.get("skeleton_test", [])]),
+                "gaze_training_success_rate": _rate([r for _, r in phases.get("gaze_train", [])]),
+                "learning_curve": {"training": _curve(phases.get("pointing_train", []), per_subject=False)},
+            }
+        )
+    return out

@@ -1,0 +1,128 @@
+"""Seed 000's simulated people on the real world: they read Dexter's gaze and pointing from what they see
+(PersonView) and answer by dragging the object into reach; the profiles' numbers come from the protocol."""
+
+import numpy as np
+import pytest
+
+from studies.errors import StudiesError
+from studies.gesture_participants import GESTURE_PROFILES, GestureParticipant, profile_from_params
+from studies.participant import PersonView
+from studies.protocol import load_named
+from studies.schedule import ScheduledEpisode, compile_schedule
+from studies.simulated import PROFILES, make_participant
+
+PERSON, OBJECT = (0.0, 0.2), (-0.2, 0.55)  # head (pan, tilt): at the person; at red_block (y = -0.15)
+ALWAYS = {"p_gaze_single": 1.0, "p_gaze_alternating": 1.0, "p_point": 1.0, "p_point_contact": 1.0,
+          "gaze_noise_rad": 0.0, "point_noise_rad": 0.0, "p_outside_reach": 0.0, "reaction_s": 0.2}  # fmt: skip
+NEVER_SINGLE = {**ALWAYS, "p_gaze_single": 0.0}
+
+
+@pytest.fixture
+def world():
+    from sim.world import World, WorldConfig
+
+    w = World(WorldConfig(render_cameras=False))
+    yield w
+    w.close()
+
+
+def _round(world, profile, numbers, heads, name="naive", seed=0, steps_per_look=150, after=400):
+    """One round: the robot's head looks where `heads` says, then holds; the person watches and acts."""
+    params = {"stage": "gaze", "participants": {name: numbers}}
+    ep = ScheduledEpisode("gaze_test", 0, False, True, 40.0, (), params)
+    world.reset("dexter_gestures", 0, {"red_block": (1.38, -0.15), "yellow_ball": (1.38, 0.15),
+                                       "blue_cylinder": (1.38, 0.45), "green_box": (1.38, -0.45)}, True)  # fmt: skip
+    person = GestureParticipant("P01", np.random.default_rng(seed), 0.01, name)
+    view = PersonView(world)
+    person.begin_episode(ep, view)
+    for head in [*heads, heads[-1]]:
+        for _ in range(steps_per_look if head is not heads[-1] else after):
+            world.step({"head": np.array(head)}, person.poll(view))
+    person.end_episode("done")
+    return person.log[-1], world.ground_truth().object_pos
+
+
+def test_every_profile_is_registered_and_reads_its_numbers_from_the_protocol():
+    protocol = load_named("gaze")
+    ep = next(e for e in compile_schedule(protocol, 0).participants[0].episodes if e.phase == "gaze_train")
+    for name in GESTURE_PROFILES:
+        assert name in PROFILES
+        p = profile_from_params(name, ep.params)
+        assert p.p_gaze_single < p.p_gaze_alternating < p.p_point_contact  # 000: a gaze rarely, pointing most
+    assert profile_from_params("robot_experienced", ep.params).dominant_eye_bias_rad > 0
+    assert profile_from_params("bored_tester", ep.params).boredom_after > 0
+    with pytest.raises(StudiesError, match="unknown keys"):
+        profile_from_params("naive", {"participants": {"naive": {**ALWAYS, "telepathy": 1.0}}})
+    with pytest.raises(StudiesError, match="profiles"):
+        GestureParticipant("P01", np.random.default_rng(0), 0.01, "telepath")
+    # `naive` is seed 000's person where the phase gives gesture numbers, else the demo's hand-over helper
+    naive = make_participant("naive", "P01", np.random.default_rng(0))
+    naive.begin_episode(ScheduledEpisode("g", 0, False, False, 1.0, (), {"participants": {"naive": ALWAYS}}), None)
+    assert naive._active is naive._gestures
+
+
+def test_an_alternating_gaze_gets_the_object_handed_into_reach(world):
+    log, pos = _round(world, "naive", NEVER_SINGLE, [OBJECT, PERSON, OBJECT])
+    assert log["noticed"] == ["gaze_alternating"] and log["handed"] == "red_block"
+    assert pos["red_block"][0] < 1.0 and abs(pos["red_block"][2] - 0.835) < 0.02  # on the table, within reach
+    assert all(abs(pos[n][0] - 1.38) < 0.01 for n in ("yellow_ball", "blue_cylinder", "green_box"))
+
+
+def test_a_single_gaze_is_noticed_only_at_its_own_rate(world):
+    log, pos = _round(world, "naive", NEVER_SINGLE, [OBJECT])
+    assert log["events"] >= 1 and log["noticed"] == [] and log["handed"] is None
+    assert abs(pos["red_block"][0] - 1.38) < 0.01
+
+
+def test_the_dominant_eye_reading_picks_the_adjacent_object(world):
+    biased = {**NEVER_SINGLE, "dominant_eye_bias_rad": 0.22}
+    log, _ = _round(world, "robot_experienced", biased, [OBJECT, PERSON, OBJECT], name="robot_experienced")
+    assert log["handed"] in ("yellow_ball", "green_box")  # the neighbour, not red_block
+
+
+def test_a_first_placement_beyond_reach_is_corrected(world):
+    outside = {**NEVER_SINGLE, "p_outside_reach": 1.0, "retry_s": 1.0}
+    log, pos = _round(world, "naive", outside, [OBJECT, PERSON, OBJECT], after=900)
+    assert log["tries"] == 2 and pos["red_block"][0] < 1.0
+
+
+def test_pointing_is_read_from_the_outstretched_arm(world):
+    from sim.reach import solve_reach
+
+    params = {"stage": "pointing", "participants": {"naive": {**ALWAYS, "p_gaze_single": 0.0,
+                                                              "p_gaze_alternating": 0.0}}}  # fmt: skip
+    ep = ScheduledEpisode("pointing_test", 0, False, True, 40.0, (), params)
+    world.reset("dexter_gestures", 0, None, True)
+    target = world.ground_truth().object_pos
+    name = min(target, key=lambda n: abs(target[n][1] + 0.15))  # the object in the slot at y = -0.15
+    shoulder = world.data.xpos[world.model.body("right_wam_link1").id].copy()
+    toward = shoulder + (target[name] - shoulder) * 0.7  # on the line to it, within reach
+    assert solve_reach(world, "right", toward) < 0.01  # the right arm's joints stretched towards it
+    q = world.data.qpos[world.index.groups["right_arm"].qpos].copy()
+    world.reset("dexter_gestures", 0, None, True)
+    person = GestureParticipant("P01", np.random.default_rng(0), 0.01, "naive")
+    view = PersonView(world)
+    person.begin_episode(ep, view)
+    for _ in range(800):
+        world.step({"right_arm": q, "head": np.array(OBJECT)}, person.poll(view))
+    assert person.log[-1]["noticed"] == ["point"] and person.log[-1]["handed"] == name
+
+
+def test_a_bored_tester_experiments_through_inputs_only(world):
+    bored = {**ALWAYS, "p_gaze_single": 0.0, "p_gaze_alternating": 0.0, "boredom_after": 1, "p_test": 1.0}
+    person = GestureParticipant("P01", np.random.default_rng(2), 0.01, "bored_tester")
+    params = {"participants": {"bored_tester": bored}}
+    view = PersonView(world)
+    moved = []
+    for i in range(3):
+        world.reset("dexter_gestures", 0, None, True)
+        before = world.ground_truth().object_pos
+        person.begin_episode(ScheduledEpisode("gaze_test", i, False, True, 40.0, (), params), view)
+        for _ in range(600):
+            world.step({}, person.poll(view))
+        after = world.ground_truth().object_pos
+        moved.append(max(np.linalg.norm(after[n] - before[n]) for n in before))
+    kinds = [r["test"] for r in person.log]
+    assert kinds[0] is None and all(k in ("hide", "move", "stack") for k in kinds[1:])
+    assert moved[0] < 0.01  # not bored yet
+    assert all(m > 0.02 or k == "hide" for m, k in zip(moved[1:], kinds[1:], strict=True))
