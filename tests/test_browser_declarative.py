@@ -28,7 +28,7 @@ TOKEN = "experimenter-token-for-the-declarative-browser-test"
 EXP = {"Authorization": f"Bearer {TOKEN}"}
 SEED = 2  # with it the fresh learner's first actions are SEARCH-TRACK, then REACH (the run is deterministic
 # until the person acts: simulated time, seeded learner)
-DRAG_M = 0.62  # [m] along the screen's horizontal, towards the robot: x falls by ~0.39 m, y by ~0.48 m
+DRAG_M = 0.66  # [m] along the screen's horizontal, towards the robot: x falls by ~0.42 m, y by ~0.51 m
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
