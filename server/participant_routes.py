@@ -8,6 +8,7 @@ rate limited per client address (`Settings.study_requests_per_minute`): a flood 
 from __future__ import annotations
 
 import json
+import secrets
 import threading
 import time
 from collections import deque
@@ -100,8 +101,8 @@ def join(
             return RedirectResponse(f"/study/{study}/{_step(study, e.state)}", 303, headers=_PAGE)
         except StudyPathError:
             pass  # a stale cookie: start again
-    if PROLIFIC_PID is not None:  # the same person again from the platform, without their cookie
-        e = _by_prolific_id(studies, info, PROLIFIC_PID)
+    if PROLIFIC_PID is not None and SESSION_ID is not None:  # the same person again, without their cookie
+        e = _by_prolific_id(studies, info, PROLIFIC_PID, SESSION_ID)
         if e is not None:
             token = new_participant_token()
             studies.records.db.update_enrollment(e.id, token_hash=token_hash(token))
@@ -119,10 +120,17 @@ def join(
     return HTMLResponse(page, headers=_PAGE)
 
 
-def _by_prolific_id(studies: StudyParticipants, info: StudyInfo, pid: str):
+def _by_prolific_id(studies: StudyParticipants, info: StudyInfo, pid: str, session_id: str):
+    """The enrollment of a Prolific participant coming back without their cookie (another browser). Their
+    Prolific id alone is not a secret (researchers and other studies see it), so the attempt's SESSION_ID,
+    which only that participant's own link carries, must match the one stored at consent too."""
     db = studies.records.db
     study_id = studies.records.ensure_study(info.plan)
-    people = {p.id: p for p in db.list_participants(study_id) if p.prolific_pid == pid}
+    people = {
+        p.id: p
+        for p in db.list_participants(study_id)
+        if p.prolific_pid == pid and secrets.compare_digest(p.session_id_ext or "", session_id)
+    }
     found = [e for e in db.enrollments_of(study_id) if e.participant_id in people and e.state != "abandoned"]
     return found[-1] if found else None
 

@@ -107,3 +107,22 @@ def test_a_full_studio_asks_the_participant_to_come_back(tmp_path):
         c.post(f"/api/sessions/{busy['id']}/stop", headers=EXP)
         viewer = c.post("/study/study_groups/session").json()["viewer"]  # once a place is free
         c.post(f"/api/sessions/{viewer.split('/')[2].split('?')[0]}/stop", headers=EXP)
+
+
+def test_a_prolific_id_alone_does_not_reopen_someone_elses_enrollment(tmp_path):
+    """Coming back without the cookie (another browser) reopens the enrollment only with the attempt's own
+    SESSION_ID too: a Prolific id is seen by researchers and other studies, so it is no credential."""
+    with studio(tmp_path, 9030) as client:
+        join_and_consent(client, STUDY, STUDY_ID="st-1", SESSION_ID="attempt-1")
+        client.cookies.clear()
+        stranger = client.get(f"/study/{STUDY}/join", params={"PROLIFIC_PID": PID}, follow_redirects=False)
+        assert stranger.status_code == 200 and "Consent form" in stranger.text and not client.cookies.get("dyad_study")
+        guess = client.get(
+            f"/study/{STUDY}/join", params={"PROLIFIC_PID": PID, "SESSION_ID": "attempt-2"}, follow_redirects=False
+        )
+        assert guess.status_code == 200 and not client.cookies.get("dyad_study")
+        back = client.get(
+            f"/study/{STUDY}/join", params={"PROLIFIC_PID": PID, "SESSION_ID": "attempt-1"}, follow_redirects=False
+        )
+        assert back.status_code == 303 and back.headers["location"] == f"/study/{STUDY}/instructions"
+        assert client.cookies.get("dyad_study")
