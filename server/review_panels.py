@@ -15,6 +15,7 @@ import numpy as np
 
 from studies.review_markers import MARKER_KINDS
 
+IMAGE_WIDTH = 320  # [px] the camera panel's image is enlarged by a whole factor towards this
 MAX_MARKS = 150  # slider marks drawn (all markers stay reachable through the jump buttons)
 _LEARNER_KEYS = (
     "action",
@@ -255,5 +256,7 @@ class ReviewPanels:
                 from PIL import Image
 
                 self._image_time = shot[0]
-                self.image.image = np.asarray(Image.open(io.BytesIO(shot[1])).convert("RGB"))
+                rgb = np.asarray(Image.open(io.BytesIO(shot[1])).convert("RGB"))
+                k = max(1, IMAGE_WIDTH // rgb.shape[1])  # the robot's small images, enlarged pixel for pixel
+                self.image.image = rgb.repeat(k, axis=0).repeat(k, axis=1) if k > 1 else rgb
         self.plot.data = index.reward_series(t)  # a few points: one per episode end and reward
