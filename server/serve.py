@@ -40,6 +40,8 @@ def announce(app, settings: Settings) -> None:
     base = display_base(settings)
     print(f"Dyad Studio on {base}  (API docs: {base}/docs)")
     print(f"Experimenter token: {app.state.experimenter_token}")
+    print(f"Experimenter dashboard: {base}/dashboard  (sign in with the token)")
+    print(f"Study link of the demo protocol: {base}/study/{DEMO_PROTOCOL}/join")
     if app.state.demo is not None:
         entry, token = app.state.demo
         what = f"protocol {entry.protocol}, {entry.participant}" if entry.protocol else entry.scenario

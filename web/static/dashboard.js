@@ -141,7 +141,7 @@ async function withdraw(id, p) {
 async function start() {
   try {
     const protocols = await json("/api/protocols");
-    $("protocol").replaceChildren(...protocols.map((p) => el("option", { value: p.name }, p.name + " (" + p.participants + " participants)")));
+    $("protocol").replaceChildren(...protocols.map((p) => el("option", { value: p.name }, p.name + " (" + p.participants + (p.participants === 1 ? " participant)" : " participants)"))));
     $("whoami").textContent = "Signed in as the experimenter.";
     $("login").hidden = true; $("board").hidden = false; ok();
     await Promise.all([refreshLive(), refreshStudies()]);
