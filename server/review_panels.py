@@ -142,6 +142,8 @@ class ReviewPanels:
                     uplot.Series(label="reward events", stroke="#c0392b", width=2),
                 ),
                 title="Reward up to now",
+                scales={"x": uplot.Scale(time=False)},  # session seconds, not calendar time
+                axes=(uplot.Axis(label="t [s]"), uplot.Axis(label="cumulative")),
                 aspect=2.0,
             )
             self.outcomes = gui.add_markdown("")
