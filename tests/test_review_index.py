@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from server.review_registry import free_port
 from server.review_viewer import ReviewViewer, describe_recording
 from server.scene_batches import stack_poses
 from studies.recording import SessionReader, SessionRecorder, salvage
@@ -66,7 +67,7 @@ def test_poses_at_t_equal_the_recorded_poses_at_t(demo, fraction):
 def test_viewer_shows_the_recorded_pose_at_t_in_its_scene_nodes(demo):
     with SessionReader(demo) as reader:
         index = TimelineIndex.open(demo)
-        viewer = ReviewViewer(index, port=8661)
+        viewer = ReviewViewer(index, port=free_port())
         try:
             for t in (0.0, 1.3, index.end):
                 viewer.seek(t)
@@ -89,7 +90,7 @@ def test_markers_and_the_learner_panel_follow_the_recorded_events(demo):
         cards = [m.t for m in reader.messages([ch.TOPIC_HUMAN_INPUTS]) if m.data["kind"] == "show_card"]
         decisions = list(reader.messages([ch.TOPIC_LEARNER_DECISIONS]))
     index = TimelineIndex.open(demo)
-    viewer = ReviewViewer(index, port=8662)
+    viewer = ReviewViewer(index, port=free_port())
     try:
         starts = [m.t for m in index.markers if m.kind == "episode_start"]
         assert starts == [e.t for e in events if e.data["event"] == "episode_start"]
@@ -159,7 +160,7 @@ def test_a_salvaged_recording_is_reviewed_up_to_its_last_flush(tmp_path):
             np.testing.assert_array_equal(shown[name], pos)
         assert [m.kind for m in index.markers] == ["episode_start", "reward"]
     index = TimelineIndex.open(path)
-    viewer = ReviewViewer(index, port=8663)
+    viewer = ReviewViewer(index, port=free_port())
     try:
         assert viewer.seek(last) == index.end  # clamped to what survived
         assert "recovered" in viewer.panels.clock.content
@@ -271,7 +272,7 @@ def test_every_scenario_is_rebuilt_from_its_recording_alone(scenario, tmp_path):
     shown = {p.name: p.pos for p in index.poses_at(index.end)}
     for name, pos in history[round(index.pose_time_at(index.end), 6)].items():
         np.testing.assert_array_equal(shown[name], pos)  # the world's poses when the last /tf was written
-    viewer = ReviewViewer(index, port=8664)
+    viewer = ReviewViewer(index, port=free_port())
     try:
         assert viewer.scene.camera == describe_recording(index).camera
         assert viewer.seek(index.end) == index.end
