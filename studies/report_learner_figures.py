@@ -6,17 +6,17 @@ positions it separates (001 Fig. 5, from the episodes' rows).
 
 from __future__ import annotations
 
-from collections import Counter, defaultdict
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from studies.report_data import RECRUITED, StudyData
+from studies.report_data import StudyData
 from studies.report_figures import pyplot, save
+from studies.report_map import bifurcation, final_potentials, read_map
 
 GOAL_COLOURS = {"red": "C3", "green": "C2", None: "0.5"}
-LANDMARKS = ("pickup_place", "box1", "box2")
 
 
 def _events(study: StudyData, name: str) -> list[tuple[float, dict[str, Any], dict[str, Any]]]:
@@ -41,24 +41,6 @@ def _shade_phases(ax, spans: list[tuple[str, float, float]]) -> None:
             ax.axvspan(start, _end, color="C1", alpha=0.06, linewidth=0)
 
 
-def branch_state(study: StudyData) -> tuple[str | None, dict[str, list[tuple[float, float]]]]:
-    """The branching state the robot deliberated at most (most potentials logged over >= 2 outgoing
-    transitions) and each outgoing transition's potential over time."""
-    series: dict[str, list[tuple[float, float]]] = defaultdict(list)
-    for s in study.sessions:
-        for t, d in s.decisions:
-            for name, value in (d.get("potentials") or {}).items():
-                series[name].append((t, float(value)))
-    by_source: dict[str, list[str]] = defaultdict(list)
-    for name in series:
-        by_source[name.split("->")[0]].append(name)
-    branching = {src: names for src, names in by_source.items() if len(names) >= 2}
-    if not branching:
-        return None, {}
-    src = max(branching, key=lambda k: (sum(len(series[n]) for n in branching[k]), k))
-    return src, {n: series[n] for n in sorted(branching[src])}
-
-
 def map_potentials(study: StudyData, out: Path, fmt: str) -> Path | None:
     """002 Fig. 5: potentials of the transitions the robot chose, and at its main branch, across rewards."""
     selected = [(t, e) for t, _d, e in _events(study, "transition_selected") if e.get("potential") is not None]
@@ -74,10 +56,18 @@ def map_potentials(study: StudyData, out: Path, fmt: str) -> Path | None:
             top.scatter(*zip(*pts, strict=True), s=7, color=GOAL_COLOURS[goal], label=f"goal {goal or 'none'}")
     top.set_ylabel("potential of the chosen transition")
     top.set_title(f"{study.study.protocol_name}: transition potentials across rewards (cf. 002 Fig. 5)", fontsize=10)
-    src, branch = branch_state(study)
+    rec = read_map(study)
+    src, branch = bifurcation(rec)
     for k, (name, pts) in enumerate(branch.items()):
-        bottom.step(*zip(*pts, strict=True), where="post", color=f"C{k % 10}", label=f"{name}", linewidth=1.3)
-    bottom.set_ylabel(f"potentials out of state {src}" if src is not None else "no branching state")
+        target = rec.positions.get(int(name.split("->")[1]))
+        origin = rec.positions.get(src)
+        side = (
+            ""
+            if target is None or origin is None
+            else (" (to +y, box 1)" if target[1] > origin[1] else " (to -y, box 2)")
+        )
+        bottom.step(*zip(*pts, strict=True), where="post", color=f"C{k % 10}", label=name + side, linewidth=1.3)
+    bottom.set_ylabel(f"potentials out of state {src}\n(the bifurcation)" if src is not None else "no branching state")
     bottom.set_xlabel("session time [s]")
     for ax in (top, bottom):
         for t in rewards:
@@ -90,40 +80,35 @@ def map_potentials(study: StudyData, out: Path, fmt: str) -> Path | None:
     return save(fig, out, "map_potentials", fmt)
 
 
-def tool_position(frames: dict[str, list]) -> np.ndarray | None:
-    """The gripper's position at each recruitment: the fingers' midpoint (or the last link) from /tf."""
-    fingers = [f for f in frames if "finger" in f]
-    links = sorted(f for f in frames if "link" in f)
-    use = fingers or links[-1:]
-    if not use:
-        return None
-    return np.mean([np.array([p for _t, p in frames[f]], float) for f in use], axis=0)
-
-
 def recruited_states(study: StudyData, out: Path, fmt: str) -> Path | None:
-    """002 Figs. 6, 7: where the recruited states put the gripper, and how the map grew over time."""
-    recruits = _events(study, RECRUITED)
-    if not recruits:
+    """002 Figs. 6, 7: the recruited states where they put the gripper, the transitions between them
+    (darker and thicker: higher last potential), and how the map grew over time."""
+    rec = read_map(study)
+    if not rec.recruited_at:
         return None
     plt = pyplot()
-    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.6), gridspec_kw={"width_ratios": [1, 1.4]})
-    for s in study.sessions:
-        pos = tool_position(s.tool_path)
-        if pos is None:
-            continue
-        times = np.array([t for t, _p in next(iter(s.tool_path.values()))])
-        sc = left.scatter(pos[:, 0], pos[:, 1], c=times, cmap="viridis", s=14)
-        for name in LANDMARKS:
-            if name in s.tool_path:
-                x, y, _z = s.tool_path[name][0][1]
-                left.scatter([x], [y], marker="s", s=220, facecolors="none", edgecolors="k")
-                left.annotate(name.replace("_", " "), (x, y), textcoords="offset points", xytext=(8, 8), fontsize=8)
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11.5, 4.8), gridspec_kw={"width_ratios": [1, 1.3]})
+    potentials = final_potentials(rec)
+    top = max(potentials.values(), default=0.0) or 1.0
+    for (a, b), value in sorted(potentials.items(), key=lambda kv: kv[1]):
+        if a in rec.positions and b in rec.positions:
+            (x0, y0, _), (x1, y1, _) = rec.positions[a], rec.positions[b]
+            w = value / top
+            left.plot([x0, x1], [y0, y1], color=str(0.8 - 0.8 * w), linewidth=0.5 + 2.5 * w, zorder=1)
+    states = sorted(rec.positions)
+    if states:
+        xy = np.array([rec.positions[k][:2] for k in states])
+        when = [rec.recruited_at[k] for k in states]
+        sc = left.scatter(xy[:, 0], xy[:, 1], c=when, cmap="viridis", marker="s", s=16, zorder=2)
         fig.colorbar(sc, ax=left, label="recruited at [s]")
+    for name, pos in rec.landmarks.items():
+        left.scatter([pos[0]], [pos[1]], marker="s", s=260, facecolors="none", edgecolors="k")
+        left.annotate(name.replace("_", " "), (pos[0], pos[1]), textcoords="offset points", xytext=(9, 9), fontsize=8)
     left.scatter([0], [0], marker="^", color="k", s=40)
     left.set_aspect("equal", adjustable="datalim")
     left.set_xlabel("x [m] (world)")
     left.set_ylabel("y [m]")
-    left.set_title(f"{len(recruits)} recruited states: the gripper there (cf. 002 Fig. 6)", fontsize=9)
+    left.set_title(f"{len(rec.recruited_at)} states, {len(rec.transitions)} transitions (cf. 002 Fig. 6)", fontsize=9)
     growth = sorted(
         (t, d.get("n_states", 0), d.get("n_transitions", 0)) for s in study.sessions for t, d in s.decisions
     )

@@ -23,6 +23,8 @@ from PIL import Image
 from server.cli import main as dyad
 from studies.protocol import load_named
 from studies.report import ReportError, build_report
+from studies.report_data import load_study
+from studies.report_map import bifurcation, read_map
 from studies.report_stats import wilson_interval
 from studies.runner import run_protocol
 
@@ -170,6 +172,11 @@ def test_the_csv_says_what_summary_json_and_the_recordings_say(protocol, reports
         assert sum(int(r["learner_decisions"]) for r in mine) == len(decisions)
     if protocol == "pick_and_place":
         assert sum(int(r["learner_rewards"]) for r in rows) > 0  # the teacher's white card, seen by the robot
+        record = read_map(load_study(run))
+        assert len(record.recruited_at) == len(record.positions) == summary["states"]  # the learner's own count
+        a, branch = bifurcation(record)
+        ys = [record.positions[int(name.split("->")[1])][1] - record.positions[a][1] for name in branch]
+        assert min(ys) < 0 < max(ys)  # A's transitions lead towards both boxes (002 Fig. 5)
 
 
 def test_svg_figures_and_a_moved_studio_data_folder(runs, tmp_path):
