@@ -154,9 +154,7 @@ class StudyLiveSession(LiveSession):
         from studies.checkpoint import Checkpoint
 
         self.world.set_state(Checkpoint.load(self.plan.start_from).world)
-        session.cursor = self.plan.resume_at
-        session._obs = self.world._observe()  # where a continuing episode picks up (the Session's own slot)
-        self._log.scene()  # a new recording needs the scene, which the Session writes only at a first reset
+        session.resume(self.plan.resume_at)
         self._publish()
 
     def _on_tick(self, world, status: str) -> None:

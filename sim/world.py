@@ -260,6 +260,10 @@ class World:
             d.mocap_pos[idx.card] = PARKED
 
     # -- senses ---------------------------------------------------------------------------------------
+    def observe(self) -> Observation:
+        """What the robot senses now, without stepping (e.g. after `set_state` restored a checkpoint)."""
+        return self._observe()
+
     def _observe(self) -> Observation:
         d, idx, c = self.data, self.index, self.config
         if c.render_cameras and idx.cameras and d.time >= self._next_render - 1e-9:

@@ -65,6 +65,13 @@ class Session:
         self.dropped_inputs = 0
         self._obs = None  # the last observation: where a continuing episode picks up
 
+    def resume(self, cursor: int) -> None:
+        """Go on from schedule episode `cursor` in the world as it now is (restored from a checkpoint): a
+        continuing episode picks up from here, and the new recording gets the scene first."""
+        self.cursor = cursor
+        self._obs = self.world.observe()
+        self.log.scene()
+
     @property
     def finished(self) -> bool:
         return self.cursor >= len(self.schedule.episodes)
