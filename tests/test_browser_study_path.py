@@ -135,6 +135,11 @@ def test_the_dashboard_shows_studies_live_sessions_participants_and_curves(studi
         people = page.locator("#participants").inner_text()
         assert "P01" in people and PID in people and "v2" in people
         assert f"/study/{STUDY}/join" in page.locator("#studies").inner_text()
+        review = page.locator("#participants a.review").first  # P01's finished session opens for review
+        href = review.get_attribute("href")
+        assert href.startswith("/review/") and "token=" in href
+        r = httpx.get(f"{base}{href}", timeout=30)
+        assert r.status_code == 200 and "/review/" in r.text, r.text[:200]
         page.get_by_role("button", name="pause", exact=True).first.click()
         wait_for(lambda: status(base, sid)["state"] == "paused", 10, "the pause from the dashboard")
         page.wait_for_timeout(2500)  # the table's next refresh shows it

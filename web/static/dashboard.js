@@ -124,8 +124,10 @@ async function refreshStudy() {
       p.enrollment && p.enrollment !== p.status ? " (link: " + p.enrollment + ")" : ""),
     el("td", {}, p.consent_version ? "v" + p.consent_version : "—"), el("td", {}, p.prolific_pid || "—"),
     el("td", {}, ...p.sessions.map((s) => s.recording
-      ? el("button", { class: "quiet", onclick: () => download("/api/studies/" + id + "/sessions/" + s.id + "/recording",
-        "session" + s.id + ".mcap").catch(fail) }, "s" + s.id + " " + s.status)
+      ? el("span", {}, el("button", { class: "quiet", onclick: () => download("/api/studies/" + id + "/sessions/" + s.id
+        + "/recording", "session" + s.id + ".mcap").catch(fail) }, "s" + s.id + " " + s.status), " ",
+        el("a", { href: "/review/" + s.id + "?reviewer=experimenter&token=" + encodeURIComponent(token),
+          target: "_blank", class: "review" }, "review"))
       : el("span", { class: "pill" }, "s" + s.id + " " + s.status))),
     el("td", {}, el("button", { class: "danger", onclick: () => withdraw(id, p) }, "withdraw")))));
   $("assignments").replaceChildren(...decisions.slice(-8).reverse().map((d) => el("div", {},
