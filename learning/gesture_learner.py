@@ -58,6 +58,7 @@ class GestureConfig:
     dt: float = 0.01
     max_actions: int = 8
     max_action_steps: int = 400
+    look_s: float = 0.8  # ST(·) holds the feature centred this long before it counts as quiescent [s]
     reach_steps: int = 500
     min_per_class: int = 3
     objects: tuple[str, ...] = ("red_block", "blue_cylinder", "yellow_ball", "green_box")
@@ -80,8 +81,8 @@ class GestureLearner:
         self.kinematics, self.rng = kinematics, rng
         self.perception = GesturePerception(kinematics, c.perception)
         self.actions = {
-            "st_human": FeatureSearchTrack("st_human", "human", dt=c.dt, **HUMAN_GRID),
-            "st_obj": FeatureSearchTrack("st_obj", "object", dt=c.dt, **OBJECT_GRID),
+            "st_human": FeatureSearchTrack("st_human", "human", dt=c.dt, dwell_s=c.look_s, **HUMAN_GRID),
+            "st_obj": FeatureSearchTrack("st_obj", "object", dt=c.dt, dwell_s=c.look_s, **OBJECT_GRID),
             "rg_obj": ReachGrab(kinematics, c.dt, c.reach_steps),
         }
         self.reparameterisation = Reparameterisation()
@@ -311,6 +312,7 @@ class GestureLearner:
             "entry_state": None if self.entry is None else list(self.entry),
             "greedy_policy": {k: self.greedy_policy(k) for k in self.subs} if self.boundary is not None else {},
             "trials": len(self.trials),
+            "entry_features": None if self._entry_F is None else dict(zip(FEATURES, self._entry_F, strict=True)),
             **(extra or {}),
         }
         return EpisodeOutcome(outcome, round(self._reward, 6), success, data)

@@ -86,12 +86,12 @@ def key_results(protocol: Protocol, results: dict[str, list[EpisodeResult]], run
         "boundary": None if boundary is None else boundary.to_dict(),
         "arm_length_trials": [
             {
-                "x": (r.data.get("object_position") or [None])[0],
+                "x": (r.data.get("entry_features") or {}).get("obj_x"),  # where it was seen before the reach
                 "touched": r.success,
                 "options": r.data.get("reparameterisation"),
             }
             for r in arm
-        ],  # fmt: skip
+        ],
     }
     profiles = {code: getattr(p, "profile", None) for code, p in run.get("participants", {}).items()}
     if protocol.name == "gaze":

@@ -1,0 +1,216 @@
+"""Seed 000's pointing live: a participant in a real headless Chromium answers Dexter's pointing gesture.
+The robot (the prospective learner) looks at the scene, finds the object it wants beyond its reach and
+stretches its arm towards it; the scripted participant sees which object the arm points at (the one
+nearest the robot's hand) and drags it with the mouse into the robot's reach; the round ends with the
+robot's object monitor going 0 -> 1 (success).
+
+The studio runs in a real uvicorn (as in test_browser_live) with tests/protocols/pointing_live.toml. One
+page load. What is asserted comes from the world, the session's database rows and its recording.
+"""
+
+from __future__ import annotations
+
+import socket
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+PROTOCOLS = Path(__file__).resolve().parent / "protocols"
+SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshots" / "live_pointing.png"
+TOKEN = "experimenter-token-for-the-gestures-browser-test"
+EXP = {"Authorization": f"Bearer {TOKEN}"}
+SEED = 0
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+VIEWPORT = {"width": 1000, "height": 650}
+OBJECTS = ("red_block", "blue_cylinder", "yellow_ball", "green_box")
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not CHROMIUM.exists(), reason="!!! /usr/bin/chromium MISSING: BROWSER TESTS NOT RUN"),
+]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def camera_axes(camera):
+    eye, target, up = (np.asarray(v, dtype=float) for v in (camera.position, camera.look_at, camera.up))
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, up)
+    right /= np.linalg.norm(right)
+    return eye, forward, right, np.cross(right, forward)
+
+
+def project(point, camera, width: float, height: float) -> tuple[float, float]:
+    """Pixel of a world point through viser's initial camera (pinhole; fov vertical, in radians)."""
+    eye, forward, right, true_up = camera_axes(camera)
+    rel = np.asarray(point, dtype=float) - eye
+    x, y, z = rel @ right, rel @ true_up, rel @ forward
+    focal = (height / 2) / np.tan(camera.fov / 2)
+    return width / 2 + focal * x / z, height / 2 - focal * y / z
+
+
+def on_drag_plane(grab, goal_xy, camera) -> np.ndarray:
+    """The point of viser's camera-facing drag plane through `grab` that lies over `goal_xy` (x, y) [m]."""
+    _, _, right, true_up = camera_axes(camera)
+    A = np.column_stack((right, true_up))[:2]
+    a, b = np.linalg.solve(A, np.asarray(goal_xy, float) - np.asarray(grab, float)[:2])
+    return np.asarray(grab, float) + a * right + b * true_up
+
+
+def wait_for(predicate, timeout: float, what: str):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def studio():
+    import uvicorn
+
+    from server.app import create_app
+    from server.serve import uvicorn_config
+    from server.settings import Settings
+
+    settings = Settings(
+        experimenter_token=TOKEN,
+        data_dir=tempfile.mkdtemp(),
+        protocol_dir=PROTOCOLS,
+        port=free_port(),
+        viser_port_start=8760,
+    )
+    app = create_app(settings)
+    server = uvicorn.Server(uvicorn_config(app, settings, log_level="warning"))
+    thread = threading.Thread(target=server.run, name="uvicorn-gestures", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
+        time.sleep(0.05)
+    try:
+        yield f"http://127.0.0.1:{settings.port}", app
+    finally:
+        server.should_exit = True
+        thread.join(20)
+        assert not thread.is_alive(), "uvicorn did not stop"
+
+
+def _pointed_at(live) -> tuple[str, str] | None:
+    """(arm side, object) when a hand of the robot is stretched out (x > 0.8 m) towards an object: the one
+    nearest the line from the shoulder through the hand, as a person sees it."""
+    pos = live.body_positions()
+    for side in ("left", "right"):
+        palm, shoulder = np.array(pos[f"{side}_hand_palm"]), np.array(pos[f"{side}_wam_link1"])
+        if palm[0] < 0.8:
+            continue
+        d = (palm - shoulder) / np.linalg.norm(palm - shoulder)
+        off = {
+            n: np.linalg.norm(np.array(pos[n]) - shoulder - ((np.array(pos[n]) - shoulder) @ d) * d) for n in OBJECTS
+        }
+        return side, min(off, key=off.get)
+    return None
+
+
+def test_the_participant_answers_the_robots_pointing_by_dragging_the_object_into_reach(studio):
+    from playwright.sync_api import sync_playwright
+
+    from sim.reach import reach_limit
+    from studies.recording.reader import SessionReader
+    from studies.storage import open_database
+
+    base, app = studio
+    reach = reach_limit()
+    r = httpx.post(f"{base}/api/sessions", json={"protocol": "pointing_live", "seed": SEED}, headers=EXP, timeout=60)
+    assert r.status_code == 201, r.text
+    created = r.json()
+    sid = created["id"]
+    live = app.state.registry.get(sid).live
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport=VIEWPORT)
+        try:
+            assert page.goto(created["participant_url"]).status == 200
+            page.get_by_text("Show white card").wait_for(timeout=30_000)
+            wait_for(lambda: live.status()["viewer_clients"] == 1, 10, "the relayed viewer client")
+            for close in page.locator("button.mantine-Notification-closeButton").all():
+                close.click()  # the "software WebGL" notice would cover the scene
+            assert httpx.post(f"{base}/api/sessions/{sid}/start", headers=EXP, timeout=30).status_code == 200
+
+            # The look at the scene, then the round: the robot stretches an arm out towards the object it wants.
+            def pointing():
+                study = live.status()["study"]
+                return study["phase"] == "pointing" and _pointed_at(live)
+
+            side, wanted = wait_for(pointing, 45, "the robot to point at an object")
+            assert live.status()["present"]  # the person is at the table
+            start = np.array(live.body_positions()[wanted])
+            assert start[0] > reach + 0.2, (start, reach)  # beyond reach, where the scenario put it
+            time.sleep(0.5)
+            SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+            page.screenshot(path=str(SCREENSHOT))
+
+            # Drag it with the mouse to x = 0.9 m in front of that arm, along viser's drag plane.
+            canvas = page.locator("canvas").first.bounding_box()
+            camera = live.viewer.scene.camera
+            goal = on_drag_plane(start, (0.9, float(np.clip(start[1], -0.3, 0.3))), camera)
+            x0, y0 = project(start, camera, canvas["width"], canvas["height"])
+            x1, y1 = project(goal, camera, canvas["width"], canvas["height"])
+            ox, oy = canvas["x"], canvas["y"]
+            page.mouse.move(ox + x0, oy + y0)
+            page.mouse.down()
+            for s in np.linspace(0.0, 1.0, 21)[1:]:
+                page.mouse.move(ox + x0 + s * (x1 - x0), oy + y0 + s * (y1 - y0))
+                time.sleep(0.05)
+            wait_for(lambda: live.status()["holding"] == wanted, 5, "the grab to reach the world")
+            within = lambda: live.body_positions()[wanted][0] < reach - 0.1  # noqa: E731
+            wait_for(within, 8, f"the object to come within reach (at {live.body_positions()[wanted]})")
+            brought = np.array(live.body_positions()[wanted])
+            time.sleep(0.3)
+            page.mouse.up()
+            # The robot sees the object within g and the round ends, perhaps before the hand has let go.
+            wait_for(lambda: len(live.status()["study"]["results"]) == 2, 30, "the round to end")
+        finally:
+            page.close()
+            browser.close()
+    study = live.status()["study"]
+    httpx.post(f"{base}/api/sessions/{sid}/stop", headers=EXP, timeout=30)
+    assert brought[0] < reach - 0.05, brought  # within reach
+    assert live.status()["inputs"]["rejected"] == 0
+
+    db = open_database(app.state.settings.database_url)
+    try:
+        rows = {e.phase: e for e in db.episodes_of(study["db_session"])}
+    finally:
+        db.close()
+    assert rows["background"].outcome == "background_learned"
+    round_ = rows["pointing"]
+    assert (round_.outcome, round_.success) == ("helped", True), (round_.outcome, round_.data)
+    assert round_.data["object_of_interest"] == wanted  # the person read the pointing right
+    assert "RG(obj)" in round_.data["actions"]
+    assert round_.data["object_position"][0] < 1.14  # the robot's own triangulation: within g
+
+    with SessionReader(study["mcap"]) as rec:
+        inputs = [m.data for m in rec.messages(["/human_inputs"])]
+    kinds = [i["kind"] for i in inputs]
+    assert kinds[0] == "grab" and inputs[0]["body"] == wanted and "drag" in kinds
