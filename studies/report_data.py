@@ -113,7 +113,8 @@ def _read_recording(data: SessionData) -> None:
     try:
         reader = SessionReader(data.mcap)
     except RecordingError as exc:
-        data.recording_note = f"recording not readable ({exc})"
+        live = data.session.status in ("created", "running", "paused")
+        data.recording_note = "recording still being written" if live else f"recording not readable: {exc}"
         return
     with reader:
         data.metadata = reader.metadata()

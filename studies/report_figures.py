@@ -138,6 +138,10 @@ def group_comparison(rows: list[dict[str, Any]], out: Path, fmt: str) -> Path | 
     key = comparison_key(rows)
     if key is None:
         return None
+    tested = [r for r in rows if r["role"] == "test"]
+    who = "all participants"
+    if key != "role" and len({r[key] for r in tested if r[key]}) > 1:  # 000 Fig. 8 compares test subjects
+        rows, who = tested, "test participants"
     labels = [r[key] for r in rows]
     order = list(dict.fromkeys(labels))
     plt = pyplot()
@@ -156,5 +160,5 @@ def group_comparison(rows: list[dict[str, Any]], out: Path, fmt: str) -> Path | 
     right.set_xticks(range(len(order)), order, fontsize=8)
     right.set_ylabel("accumulated reward per episode (mean ± sd)")
     right.set_title(f"reward by {key}", fontsize=10)
-    fig.suptitle(f"{rows[0]['protocol']}: {key}s compared (cf. 000 Figs. 8, 10)", fontsize=11)
+    fig.suptitle(f"{rows[0]['protocol']}: {key}s compared, {who} (cf. 000 Figs. 8, 10)", fontsize=11)
     return save(fig, out, "group_comparison", fmt)

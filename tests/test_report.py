@@ -1,8 +1,9 @@
 """`dyad report`: the report builds from a headless run of each protocol, and says what the files say.
 
-Each protocol runs once per test session (`demo` ~1 s, `pick_and_place` ~30 s, `declarative` cut to one
-episode a phase, ~20 s). The checks read the database with sqlite3 and the recordings with the mcap
-library directly, not through the report's own loaders.
+Each protocol runs once per test session: `demo` (~1 s) and `pick_and_place` (~30 s) in full;
+`declarative` (~20 s), `gaze` and `pointing` (~4 s each) shortened to one episode a phase and one
+participant a role. The checks read the database with sqlite3 and the recordings with the mcap library
+directly, not through the report's own loaders.
 """
 
 import base64
@@ -21,7 +22,7 @@ from mcap.reader import make_reader
 from PIL import Image
 
 from server.cli import main as dyad
-from studies.protocol import load_named
+from studies.protocol import list_protocols, load_named
 from studies.report import ReportError, build_report
 from studies.report_data import load_study
 from studies.report_map import bifurcation, read_map
@@ -33,15 +34,22 @@ FIGURES = {
     "demo": COMMON | {"group_comparison"},  # training against test participants
     "pick_and_place": COMMON | {"map_potentials", "recruited_states"},
     "declarative": COMMON | {"decision_boundary"},
+    "gaze": COMMON | {"group_comparison"},  # one training and one test participant
+    "pointing": COMMON | {"group_comparison"},
 }
+FULL = ("demo", "pick_and_place")  # run as they are; the others shortened (one episode a phase)
+PROTOCOLS = ["demo", "pick_and_place", "declarative"] + [p for p in ("gaze", "pointing") if p in list_protocols()]
 
 
-def _short_declarative(folder: Path) -> Path:
-    """The declarative protocol with one episode a phase: same stages, learner and teacher."""
-    text = load_named("declarative").source.read_text()
+def _shortened(name: str, folder: Path) -> Path:
+    """A protocol with one episode a phase and at most one participant a role: same stages, learner
+    and participants' profiles."""
+    text = load_named(name).source.read_text()
     text, n = re.subn(r"(?m)^episodes = \d+$", "episodes = 1", text)
-    assert n >= 9
-    path = folder / "declarative.toml"  # the protocol's name is its file's stem
+    text = re.sub(r"(?m)^(training|test) = (\d+)$", lambda m: f"{m[1]} = {min(int(m[2]), 1)}", text)
+    assert n >= 3
+    (folder / name).mkdir()
+    path = folder / name / f"{name}.toml"  # the protocol's name is its file's stem
     path.write_text(text)
     return path
 
@@ -50,11 +58,12 @@ def _short_declarative(folder: Path) -> Path:
 def runs(tmp_path_factory):
     """protocol -> the folder of its headless run (run lazily, once per test session)."""
     base = tmp_path_factory.mktemp("runs")
+    (base / "protocols").mkdir()
     done: dict[str, Path] = {}
 
     def get(protocol: str) -> Path:
         if protocol not in done:
-            ref = str(_short_declarative(base)) if protocol == "declarative" else protocol
+            ref = protocol if protocol in FULL else str(_shortened(protocol, base / "protocols"))
             run_protocol(ref, 0, base / protocol, progress=False)
             done[protocol] = base / protocol
         return done[protocol]
@@ -118,7 +127,7 @@ def _mcap_messages(path: str, topic: str) -> list[dict]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("protocol", ["demo", "pick_and_place", "declarative"])
+@pytest.mark.parametrize("protocol", PROTOCOLS)
 def test_the_report_builds_from_a_headless_run_of_each_protocol(protocol, reports):
     run, page = reports(protocol)
     out = page.parent
@@ -150,7 +159,7 @@ def test_the_report_builds_from_a_headless_run_of_each_protocol(protocol, report
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("protocol", ["demo", "pick_and_place", "declarative"])
+@pytest.mark.parametrize("protocol", PROTOCOLS)
 def test_the_csv_says_what_summary_json_and_the_recordings_say(protocol, reports):
     run, page = reports(protocol)
     rows = _csv(page.parent)
