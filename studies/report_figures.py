@@ -30,8 +30,12 @@ def pyplot():
 def save(fig, out: Path, name: str, fmt: str) -> Path:
     path = out / f"{name}.{fmt}"
     fig.tight_layout()
-    metadata = {"Date": None} if fmt == "svg" else {}  # an SVG without its date: same data, same bytes
-    fig.savefig(path, dpi=110, metadata=metadata)
+    import matplotlib
+
+    # Same data, same bytes: an SVG without its date and with fixed element ids.
+    metadata = {"Date": None} if fmt == "svg" else {}
+    with matplotlib.rc_context({"svg.hashsalt": "dyad-report"}):
+        fig.savefig(path, dpi=110, metadata=metadata)
     pyplot().close(fig)
     return path
 
@@ -45,11 +49,15 @@ def phase_marks(rows: list[dict[str, Any]]) -> list[tuple[str, int]]:
     return marks
 
 
-def _mark_phases(ax, marks: list[tuple[str, Any]], top: float) -> None:
+def _mark_phases(ax, marks: list[tuple[str, Any]], top: float, n: int) -> None:
+    last, seen = None, set()
     for k, (phase, x) in enumerate(marks):
         if k:
             ax.axvline(x - 0.5, color="0.7", linewidth=0.8)
-        ax.text(x, top, " " + phase.replace("_", " "), fontsize=7, va="top", rotation=90, color="0.35")
+        if phase not in seen or x - last >= 0.025 * n:  # a phase seen before is labelled where there is room
+            ax.text(x, top, " " + phase.replace("_", " "), fontsize=7, va="top", rotation=90, color="0.35")
+            last = x
+            seen.add(phase)
 
 
 def reward_per_episode(rows: list[dict[str, Any]], out: Path, fmt: str) -> Path | None:
@@ -86,7 +94,7 @@ def reward_per_episode(rows: list[dict[str, Any]], out: Path, fmt: str) -> Path 
             ax.axvline(first - 0.5, color="k", linewidth=0.6, linestyle=":")
     shown = np.concatenate([reward, [np.nan if t is None else t for t in task]])
     ax.set_ylim(min(0.0, float(np.nanmin(shown))) - 0.1, max(1.0, float(np.nanmax(shown))) + 0.4)
-    _mark_phases(ax, phase_marks(rows), ax.get_ylim()[1])
+    _mark_phases(ax, phase_marks(rows), ax.get_ylim()[1], len(rows))
     ax.set_xlabel("episode (study order" + ("; dotted lines: next participant)" if len(participants) > 1 else ")"))
     ax.set_ylabel("accumulated reward per episode")
     ax.set_title(f"{rows[0]['protocol']}: reward per episode (cf. 001 Figs. 3, 4, 6)")

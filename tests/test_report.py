@@ -188,27 +188,32 @@ def test_the_csv_says_what_summary_json_and_the_recordings_say(protocol, reports
         assert min(ys) < 0 < max(ys)  # A's transitions lead towards both boxes (002 Fig. 5)
 
 
-def test_svg_figures_and_a_moved_studio_data_folder(runs, tmp_path):
-    """A data folder (dyad.db, recordings/) copied elsewhere: recordings are found by name; one gone
-    is reported in the session table, and the report still builds."""
+def test_svg_figures_and_a_moved_studio_data_folder_with_a_live_session(runs, tmp_path):
+    """A data folder (dyad.db, recordings/) copied elsewhere: recordings are found by name; one gone and
+    one still being written are said so in the session table, and the report still builds."""
     data = tmp_path / "data"
     (data / "recordings").mkdir(parents=True)
     shutil.copy(runs("demo") / "dyad.db", data / "dyad.db")
-    mcaps = sorted(runs("demo").glob("*.mcap"))
+    mcaps = sorted(runs("demo").glob("*.mcap"))  # sessions 1, 2, 3
     for m in mcaps[1:]:
         shutil.copy(m, data / "recordings" / m.name)
+    live = data / "recordings" / mcaps[2].name  # session 3 still running: its file has no index yet
+    live.write_bytes(live.read_bytes()[: live.stat().st_size // 2])
     with sqlite3.connect(data / "dyad.db") as con:  # where the studio wrote them, on another machine
         for sid, path in con.execute("SELECT id, mcap_path FROM sessions").fetchall():
             con.execute("UPDATE sessions SET mcap_path = ? WHERE id = ?", (f"/elsewhere/{Path(path).name}", sid))
+        con.execute("UPDATE sessions SET status = 'running' WHERE id = 3")
     page = build_report(data, tmp_path / "out", study="demo-seed0-run0", fmt="svg")
     for svg in (tmp_path / "out" / "figures").iterdir():
         assert svg.suffix == ".svg" and ET.parse(svg).getroot().tag.endswith("svg")
     sessions = _csv(tmp_path / "out", "sessions.csv")
-    assert [s["recording"] for s in sessions] == ["recording missing"] + [m.name for m in mcaps[1:]]
+    assert [s["recording"] for s in sessions] == ["recording missing", mcaps[1].name, "recording still being written"]
+    assert sessions[2]["status"] == "running" and sessions[2]["episodes"] == "2"  # its rows are reported
     rows = _csv(tmp_path / "out")
-    assert all(r["human_inputs"] == "" for r in rows if r["session"] == sessions[0]["session"])
-    assert all(int(r["human_inputs"]) > 0 for r in rows if r["session"] != sessions[0]["session"])
+    assert [r["human_inputs"] != "" for r in rows] == [False, False, True, True, False, False]
     assert "recording missing" in page.read_text()
+    again = build_report(data, tmp_path / "again", study="demo-seed0-run0", fmt="svg")
+    assert again.read_text() == page.read_text()  # same files, same report
 
 
 def test_bad_sources_studies_and_formats_are_clear_errors(runs, tmp_path, capsys):
