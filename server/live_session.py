@@ -280,6 +280,7 @@ class LiveSession:
         poses = world.poses()
         self._body_pos = {p.name: p.pos for p in poses}
         self.viewer.publish(poses)
+        self.viewer.show_presence(bool(world.person.present))  # a phase may bring the person to the table
         d, grab = world.data, world.hand.grab
         self._snapshot = {
             "sim_time": round(float(d.time), 4),

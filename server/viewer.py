@@ -259,7 +259,8 @@ class SceneViewer:
 
         @presence.on_update
         async def _(event) -> None:
-            self._submit(Presence(bool(presence.value)))
+            if event.client_id is not None:  # the person ticked it (not `show_presence` keeping it in sync)
+                self._submit(Presence(bool(presence.value)))
 
     def _end_card(self, hold) -> None:
         self._card_timer = None
@@ -272,6 +273,13 @@ class SceneViewer:
             with self._lock:
                 if self._ready.visible != visible:
                     self._ready.visible = visible
+
+    def show_presence(self, present: bool) -> None:
+        """Keep "I'm at the table" ticked as the world has it (a protocol phase can seat or remove the person)."""
+        box = self.controls.get("presence")
+        if box is not None and box.value != present:
+            with self._lock:
+                box.value = present
 
     def set_status(self, text: str) -> None:
         """Markdown for the status panel: what the robot is doing, the episode and round."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from types import SimpleNamespace
 
 import mujoco
@@ -10,7 +11,7 @@ import pytest
 
 from server.scene_batches import BatchPoser, batch_geoms, quat_multiply, quat_rotate, stack_poses
 from server.viewer import SceneViewer, describe
-from sim.inputs import Drag, Grab, Release, ShowCard
+from sim.inputs import Drag, Grab, Presence, Release, ShowCard
 from sim.scenarios import SCENARIOS
 from sim.world import World, WorldConfig
 
@@ -118,3 +119,20 @@ def test_mesh_drags_become_grab_drag_release_for_one_client_at_a_time(katana_vie
         Drag((0.3, 0.2, 1.0)),
         Release(),
     ]
+
+
+def test_the_presence_box_follows_the_world_and_only_a_persons_tick_is_an_input(katana_viewer):
+    """A phase that seats the person ticks "I'm at the table" without sending a Presence of its own; a tick
+    in the browser (an event with a client) is the person's Presence input."""
+    _, viewer, events = katana_viewer
+    events.clear()
+    box = viewer.controls["presence"]
+    start = bool(box.value)
+    viewer.show_presence(not start)
+    viewer.show_presence(not start)  # unchanged: nothing sent
+    assert box.value is (not start) and events == []
+    for cb in box._impl.update_cb:  # what viser runs for a client's tick
+        asyncio.run(cb(SimpleNamespace(client_id=7, client=None, target=box)))
+    assert events == [Presence(not start)]
+    viewer.show_presence(start)
+    assert box.value is start and events == [Presence(not start)]
