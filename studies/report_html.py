@@ -12,6 +12,8 @@ from studies.report_data import StudyData
 from studies.report_stats import RANDOM_BASELINE, rate_of
 
 MIME = {".png": "image/png", ".svg": "image/svg+xml"}
+EPISODE_TABLE = ("participant", "session", "episode", "phase", "phase_episode", "outcome", "success", "reward",
+                 "duration_s", "human_inputs", "learner_decisions")  # fmt: skip
 CSS = """body{font-family:system-ui,sans-serif;margin:2em auto;max-width:1100px;color:#222}
 table{border-collapse:collapse;font-size:13px;margin:.5em 0 1.5em}td,th{border:1px solid #ccc;padding:3px 7px}
 th{background:#f3f3f3}td.n{text-align:right}figure{margin:1em 0 2em}img{max-width:100%}
@@ -120,6 +122,9 @@ def render(
         *(figure_html(path, caption, base) for path, caption in figures),
         "<h2>Sessions</h2>",
         table(sessions, session_columns, "sessions"),
+        f"<details><summary><h2 style='display:inline'>Episodes ({len(episodes)})</h2></summary>",
+        table(episodes, EPISODE_TABLE, "episodes"),
+        "</details>",
         "</body></html>",
     ]
     return "\n".join(parts) + "\n"

@@ -153,6 +153,7 @@ def test_the_report_builds_from_a_headless_run_of_each_protocol(protocol, report
         assert base64.b64decode(src.split(",", 1)[1]) == (out / rel).read_bytes()
     sessions = {ep["sid"] for ep in db}
     assert parsed.tables["sessions"] == len(sessions) + 1  # the header and a row per session
+    assert parsed.tables["episodes"] == len(db) + 1
     html = page.read_text()
     study_hash = json.loads((run / "summary.json").read_text())["protocol_hash"]
     assert study_hash in html and "episodes.csv" in html
