@@ -18,25 +18,26 @@ from studies.report_stats import RANDOM_BASELINE, Rate, rates_by
 FORMATS = ("png", "svg")
 
 
-def pyplot():
-    import matplotlib
+def subplots(*grid: int, **kwargs):
+    """A figure and its axes, without pyplot: no global figure state, so reports may be built from
+    several threads of the studio at once (matplotlib's Agg canvas draws it)."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    figsize = kwargs.pop("figsize", None)
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*grid, **kwargs)
 
 
 def save(fig, out: Path, name: str, fmt: str) -> Path:
-    path = out / f"{name}.{fmt}"
-    fig.tight_layout()
     import matplotlib
 
-    # Same data, same bytes: an SVG without its date and with fixed element ids.
-    metadata = {"Date": None} if fmt == "svg" else {}
-    with matplotlib.rc_context({"svg.hashsalt": "dyad-report"}):
-        fig.savefig(path, dpi=110, metadata=metadata)
-    pyplot().close(fig)
+    path = out / f"{name}.{fmt}"
+    fig.tight_layout()
+    if fmt == "svg":  # same data, same bytes: no date, fixed element ids
+        with matplotlib.rc_context({"svg.hashsalt": "dyad-report"}):
+            fig.savefig(path, dpi=110, metadata={"Date": None})
+    else:
+        fig.savefig(path, dpi=110)
     return path
 
 
@@ -64,8 +65,7 @@ def reward_per_episode(rows: list[dict[str, Any]], out: Path, fmt: str) -> Path 
     """Accumulated reward of every episode in study order, with a running mean and the phases."""
     if not rows:
         return None
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(9, 4.6))
+    fig, ax = subplots(figsize=(9, 4.6))
     x = np.arange(len(rows))
     reward = np.array([r["reward"] for r in rows], float)
     ax.plot(x, reward, "o-", color="C0", markersize=3, linewidth=1, label="accumulated reward (database)")
@@ -127,8 +127,7 @@ def success_vs_baseline(rows: list[dict[str, Any]], out: Path, fmt: str) -> Path
     if not judged:
         return None
     rates = rates_by([r["phase"] for r in judged], [r["success"] for r in judged])
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(max(5.0, 0.7 * len(rates) + 2.5), 4.2))
+    fig, ax = subplots(figsize=(max(5.0, 0.7 * len(rates) + 2.5), 4.2))
     _rate_bars(ax, rates, f"{rows[0]['protocol']}: success per phase against chance (cf. 000 Fig. 7)")
     return save(fig, out, "success_vs_baseline", fmt)
 
@@ -152,8 +151,7 @@ def group_comparison(rows: list[dict[str, Any]], out: Path, fmt: str) -> Path | 
         rows, who = tested, "test participants"
     labels = [r[key] for r in rows]
     order = list(dict.fromkeys(labels))
-    plt = pyplot()
-    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 4))
+    fig, (left, right) = subplots(1, 2, figsize=(9, 4))
     judged = [r for r in rows if r["success"] is not None]
     if judged:
         _rate_bars(left, rates_by([r[key] for r in judged], [r["success"] for r in judged]), f"success by {key}")

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from studies.report_data import StudyData
-from studies.report_figures import pyplot, save
+from studies.report_figures import save, subplots
 from studies.report_map import bifurcation, final_potentials, read_map
 
 GOAL_COLOURS = {"red": "C3", "green": "C2", None: "0.5"}
@@ -48,8 +48,7 @@ def map_potentials(study: StudyData, out: Path, fmt: str) -> Path | None:
         return None
     goals = {t: d.get("goal") for s in study.sessions for t, d in s.decisions}
     rewards = [t for t, _d, _e in _events(study, "reward")]
-    plt = pyplot()
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 6.4), sharex=True)
+    fig, (top, bottom) = subplots(2, 1, figsize=(10, 6.4), sharex=True)
     for goal in ("red", "green", None):
         pts = [(t, e["potential"]) for t, e in selected if goals.get(t) == goal]
         if pts:
@@ -86,8 +85,7 @@ def recruited_states(study: StudyData, out: Path, fmt: str) -> Path | None:
     rec = read_map(study)
     if not rec.recruited_at:
         return None
-    plt = pyplot()
-    fig, (left, right) = plt.subplots(1, 2, figsize=(11.5, 4.8), gridspec_kw={"width_ratios": [1, 1.3]})
+    fig, (left, right) = subplots(1, 2, figsize=(11.5, 4.8), gridspec_kw={"width_ratios": [1, 1.3]})
     potentials = final_potentials(rec)
     top = max(potentials.values(), default=0.0) or 1.0
     for (a, b), value in sorted(potentials.items(), key=lambda kv: kv[1]):
@@ -136,8 +134,7 @@ def decision_boundary(study: StudyData, rows: list[dict[str, Any]], out: Path, f
         return None
     xy = np.array([(x, y) for x, y, _ in pts], float)
     ok = np.array([g for _, _, g in pts], bool)
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6.5, 5))
+    fig, ax = subplots(figsize=(6.5, 5))
     ax.scatter(xy[ok, 0], xy[ok, 1], marker="+", s=60, color="C0", label=f"grasped ({ok.sum()})")
     ax.scatter(xy[~ok, 0], xy[~ok, 1], marker="o", s=30, facecolors="none", edgecolors="C3",
                label=f"not grasped ({(~ok).sum()})")  # fmt: skip

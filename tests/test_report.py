@@ -251,3 +251,14 @@ def test_dyad_report_finds_a_study_of_the_studios_data_folder_by_name(runs, tmp_
     page = tmp_path / "data" / "reports" / "demo-seed0-run0" / "report.html"
     assert f"report: {Path('data/reports/demo-seed0-run0/report.html')}" in capsys.readouterr().out
     assert page.is_file() and "demo-seed0-run0" in page.read_text() and ".svg" in page.read_text()
+
+
+def test_reports_built_at_once_from_two_threads_equal_one_built_alone(runs, tmp_path):
+    """The studio's dashboard may build reports from several request threads: no shared figure state."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    alone = build_report(runs("demo"), tmp_path / "alone")
+    with ThreadPoolExecutor(2) as pool:
+        pages = list(pool.map(lambda k: build_report(runs("demo"), tmp_path / f"thread{k}"), range(2)))
+    for page in pages:
+        assert page.read_text() == alone.read_text()
