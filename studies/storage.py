@@ -41,6 +41,9 @@ from studies.storage_models import (
 )
 
 DEFAULT_DATABASE_URL = "sqlite:///data/dyad.db"
+# Versions upgraded in place on open. 1 -> 2 only added tables (enrollments, annotations), which
+# `create_all` adds; a migration that changes existing tables must be written here when one comes.
+MIGRATABLE = (1,)
 _Row = TypeVar("_Row", bound=Base)
 
 
@@ -68,16 +71,20 @@ def open_database(url: str) -> Database:
             raise StorageError(f"{where}: has tables {sorted(tables)} but no schema_info; not a study database")
         with Session(engine) as s:
             info = s.get(SchemaInfo, 1) if tables else None
-            if info is not None and info.version != SCHEMA_VERSION:
-                raise StorageError(
-                    f"{where}: database schema version {info.version}, this code needs {SCHEMA_VERSION}; "
-                    "migrate it or open a new database"
-                )
-        Base.metadata.create_all(engine)
+            found = None if info is None else info.version
+        if found is not None and found not in MIGRATABLE and found != SCHEMA_VERSION:
+            raise StorageError(
+                f"{where}: database schema version {found}, this code reads {sorted({*MIGRATABLE, SCHEMA_VERSION})}; "
+                "open it with the studio version that wrote it, or open a new database"
+            )
+        Base.metadata.create_all(engine)  # a new database, or the tables a migration adds
         with Session(engine) as s:
-            if s.get(SchemaInfo, 1) is None:
+            info = s.get(SchemaInfo, 1)
+            if info is None:
                 s.add(SchemaInfo(id=1, version=SCHEMA_VERSION))
-                s.commit()
+            else:
+                info.version = SCHEMA_VERSION
+            s.commit()
     except BaseException:
         engine.dispose()
         raise

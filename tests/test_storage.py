@@ -131,8 +131,27 @@ def test_schema_version_mismatch_raises(tmp_path):
         _filled(db)
         with db.engine.begin() as conn:
             conn.execute(text("UPDATE schema_info SET version = 99"))
-    with pytest.raises(StorageError, match=f"schema version 99, this code needs {SCHEMA_VERSION}") as info:
+    with pytest.raises(StorageError, match=rf"schema version 99, this code reads \[1, {SCHEMA_VERSION}\]") as info:
         open_database(url)
     assert isinstance(info.value, StudiesError)
     with open_database(f"sqlite:///{tmp_path / 'new.db'}") as db, db.engine.connect() as conn:
         assert conn.execute(text("SELECT version FROM schema_info")).scalar() == SCHEMA_VERSION  # new file
+
+
+def test_a_version_1_database_is_upgraded_in_place_and_keeps_its_rows(tmp_path):
+    """Run folders and studios of schema 1 (before enrollments and annotations) open, gain the new tables
+    and keep every row: reports and reviews of earlier studies still work."""
+    url = f"sqlite:///{tmp_path / 'dyad.db'}"
+    with open_database(url) as db:
+        study, *_ = _filled(db)
+        before = [p.code for p in db.list_participants(study.id)]
+        with db.engine.begin() as conn:  # what schema 1 wrote: no enrollments, no annotations
+            conn.execute(text("DROP TABLE enrollments"))
+            conn.execute(text("DROP TABLE annotations"))
+            conn.execute(text("UPDATE schema_info SET version = 1"))
+    with open_database(url) as db:
+        assert [p.code for p in db.list_participants(study.id)] == before
+        with db.engine.connect() as conn:
+            assert conn.execute(text("SELECT version FROM schema_info")).scalar() == SCHEMA_VERSION == 2
+            assert conn.execute(text("SELECT count(*) FROM enrollments")).scalar() == 0
+            assert conn.execute(text("SELECT count(*) FROM annotations")).scalar() == 0
