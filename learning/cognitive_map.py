@@ -60,7 +60,8 @@ class ProprioceptionEncoder:
     """Sensor readings → the map's input e ∈ [0, 1]^N (N = 5 joints + 3 gripper inputs).
 
     e = (joint angles normalised by their ranges, gripper closed (finger angle below `gripper_closed_below`),
-    IR presence (something within the sensor's range), grip (total pad force above `grip_force_threshold`)).
+    IR presence (something within the sensor's range), grip (closed, with the total pad force above
+    `grip_force_threshold`)).
     The gripper inputs are binary, so opening, closing, seeing and holding the can each recruit a state.
     """
 
@@ -84,11 +85,10 @@ class ProprioceptionEncoder:
         if arm.shape != self.lo.shape:
             raise CognitiveMapError(f"expected {len(self.lo)} joint angles, got shape {arm.shape}")
         joints = np.clip((arm - self.lo) / (self.hi - self.lo), 0.0, 1.0)
-        bits = (
-            float(gripper < self.gripper_closed_below),
-            float(ir_range >= 0.0),
-            float(grip_force > self.grip_force_threshold),
-        )
+        closed = gripper < self.gripper_closed_below
+        # grip: closed on something. An open finger brushed by the can falling out is not a grip, and a
+        # state recruited on that brush could never be reached again by moving the arm.
+        bits = (float(closed), float(ir_range >= 0.0), float(closed and grip_force > self.grip_force_threshold))
         return np.concatenate([joints, bits])
 
     def encode_frame(self, frame: Any) -> np.ndarray:

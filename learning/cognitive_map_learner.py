@@ -83,6 +83,7 @@ class CognitiveMapLearner:
         )
         self.rng = rng
         self.learning_ = True
+        self.episode_weights_: list[dict[str, Any]] = []  # the goal weights W at each episode's end (Fig. 5)
         self._reset_runtime()
 
     def _reset_runtime(self) -> None:
@@ -116,6 +117,9 @@ class CognitiveMapLearner:
 
     def end_episode(self, outcome: EpisodeOutcome) -> None:
         self.map_.reset_trajectory()
+        self.episode_weights_.append(
+            {"transitions": len(self.map_.transitions_), **{g: w.tolist() for g, w in self.map_.goal_weights_.items()}}
+        )
 
     # -- one frame -------------------------------------------------------------------------------------
     def _observe(self, frame: SensorFrame) -> None:
@@ -261,6 +265,23 @@ class CognitiveMapLearner:
         }
 
     # -- analysis --------------------------------------------------------------------------------------
+    def potentials_after(self, episode: int, goal: str) -> dict[str, float]:
+        """Transition potentials ("i->j") with `goal` driving, from the goal weights at the end of
+        `episode` (0-based, of this learner's episodes) and the map's transitions then (002 Fig. 5)."""
+        record = self.episode_weights_[episode]
+        past = CognitiveMap(
+            self.map_.n_inputs, self.map_.vigilance, self.map_.alpha, self.map_.gamma, self.map_.link_weight,
+            self.map_.goals,
+        )  # fmt: skip
+        state = self.map_.state_dict()
+        n = record["transitions"]
+        state["transitions"] = state["transitions"][:n]
+        state["goal_weights"] = {g: record[g] for g in self.map_.goals}
+        state["drives"] = {g: float(g == goal) for g in self.map_.goals}
+        state["winner"] = state["current_transition"] = None
+        past.load_state_dict(state)
+        return past.transition_potentials()
+
     def transition_potentials(self, names: list[str] | None = None) -> dict[str, float]:
         """Potentials of the named transitions ("i->j"), or of all (seed 002 Figs. 5, 6)."""
         return self.map_.transition_potentials(names)
@@ -287,6 +308,7 @@ class CognitiveMapLearner:
             "config": dict(self.config),
             "map": self.map_.state_dict(),
             "motor": self.motor.state_dict(),
+            "episode_weights": [dict(w) for w in self.episode_weights_],
             "runtime": {
                 "learning": self.learning_,
                 "last_time": self.last_time_,
@@ -309,6 +331,7 @@ class CognitiveMapLearner:
             )
         self.map_.load_state_dict(state["map"])
         self.motor.load_state_dict(state["motor"])
+        self.episode_weights_ = [dict(w) for w in state.get("episode_weights", [])]
         run = state["runtime"]
         self.learning_, self.last_time_, self.image_time_ = bool(run["learning"]), run["last_time"], run["image_time"]
         self.reward_, self.selected_, self.pause_until_ = bool(run["reward"]), run["selected"], run["pause_until"]

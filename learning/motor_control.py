@@ -11,8 +11,9 @@ The arm command approaches the remembered goal at `max_speed` per joint (the see
 "comparing the current and target configurations": the servos never see a jump).
 Gripper, a latch: the grasp reflex closes it when the IR sees something between the fingers within
 `ir_grasp_range`; the gripper button, or a learned release (a transition from holding to not holding),
-opens it. After an opening the reflex is re-armed only once the IR sees nothing within range, so the can
-can fall out; a hand closed on nothing (no pad force, IR clear) for `empty_grasp_timeout` opens again.
+opens it. After an opening the reflex is re-armed only once the IR sees nothing at all (no reading), so
+the can can fall out (a can sliding out between the fingers reads in and out of the grasp range); a hand
+closed on nothing (no pad force, IR clear) for `empty_grasp_timeout` opens again.
 The force pads tell whether the gripper is closed on an object (`holding`).
 """
 
@@ -79,7 +80,7 @@ class MotorControl:
         self.arm_command_ = self.memory_.copy()
         self.stress_, self.returning_, self.empty_time_ = 0.0, False, 0.0
         self.closed_ = self.holding(frame)  # closed only on something; a neutral or empty hand starts open
-        self.reflex_armed_ = not self._ir_near(frame)
+        self.reflex_armed_ = self._ir_clear(frame)
 
     def holding(self, frame: Any) -> bool:
         return grip_force(frame) > self.grip_force_threshold
@@ -91,6 +92,10 @@ class MotorControl:
     def _ir_near(self, frame: Any) -> bool:
         r = float(frame.ir_range.get("centre", -1.0))
         return 0.0 <= r <= self.ir_grasp_range
+
+    @staticmethod
+    def _ir_clear(frame: Any) -> bool:
+        return float(frame.ir_range.get("centre", -1.0)) < 0.0
 
     def step(
         self, frame: Any, target: np.ndarray | None = None, release: bool = False, dt: float = 0.01
@@ -133,12 +138,12 @@ class MotorControl:
         if frame.buttons.get("gripper", False):
             was_closed, self.closed_, self.reflex_armed_ = self.closed_, False, False
             return ["button_open"] if was_closed else []
-        if not near:
+        if self._ir_clear(frame):
             self.reflex_armed_ = True
         if self.closed_ and release:
             self.closed_, self.reflex_armed_ = False, False
             return ["release"]
-        if self.closed_ and not self.holding(frame) and float(frame.ir_range.get("centre", -1.0)) < 0.0:
+        if self.closed_ and not self.holding(frame) and self._ir_clear(frame):
             self.empty_time_ += dt
             if self.empty_time_ >= self.empty_grasp_timeout:
                 self.closed_, self.empty_time_ = False, 0.0

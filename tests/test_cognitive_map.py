@@ -251,6 +251,25 @@ def test_encoder_normalises_joints_and_reads_the_gripper_inputs():
     np.testing.assert_allclose(enc.arm_configuration(enc.encode(arm, 0.3, -1.0, 0.0)), arm)
 
 
+def test_grip_is_a_closed_gripper_on_something_not_an_open_finger_brushed():
+    enc = ProprioceptionEncoder()
+    assert enc.encode(np.zeros(5), gripper=0.05, ir_range=0.05, grip_force=3.0)[enc.GRIP] == 1.0
+    # the can falling out of the opened gripper presses a pad: no grip (no state that motion can't reach)
+    assert enc.encode(np.zeros(5), gripper=0.30, ir_range=0.05, grip_force=3.0)[enc.GRIP] == 0.0
+    assert enc.encode(np.zeros(5), gripper=0.05, ir_range=0.05, grip_force=0.1)[enc.GRIP] == 0.0
+
+
+def test_the_new_state_prototype_is_the_input_eq2():
+    m = CognitiveMap(3, vigilance=0.1)
+    first, far = np.array([0.2, 0.4, 0.6]), np.array([0.2, 0.55, 0.6])
+    m.observe(first)
+    step = m.observe(far)  # 0.15 > λ on one input: a new neuron k with w_k = e
+    assert step.recruited and step.winner == 1
+    np.testing.assert_array_equal(m.prototypes_, [first, far])
+    m.observe(far + 0.05)  # within λ of the winner: its prototype is not moved
+    np.testing.assert_array_equal(m.prototypes_[1], far)
+
+
 @pytest.mark.parametrize(
     "module", ["learning.cognitive_map", "learning.motor_control", "learning.vision", "learning.cognitive_map_learner"]
 )

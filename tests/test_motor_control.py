@@ -133,6 +133,19 @@ def test_button_opens_and_the_reflex_waits_until_the_ir_is_clear():
     assert m.step(Frame(ir=0.05)).command["gripper"][0] == GRIPPER_CLOSED
 
 
+def test_a_can_sliding_out_of_the_opened_gripper_does_not_re_trigger_the_reflex():
+    """After an opening the reflex re-arms only once the IR reads nothing at all: the can leaving the
+    fingers reads in and out of the grasp range on its way out."""
+    m = motor(ir_grasp_range=0.06)
+    m.step(Frame(ir=0.04))
+    assert m.step(Frame(ir=0.04, force=3.0, button=True)).events == ("button_open",)
+    for r in (0.05, 0.07, 0.05, 0.09, 0.055, 0.11):  # beyond the grasp range, then back within it
+        assert m.step(Frame(ir=r)).command["gripper"][0] == GRIPPER_OPEN
+    assert not m.reflex_armed_
+    m.step(Frame(ir=-1.0))
+    assert m.reflex_armed_
+
+
 def test_learned_release_opens_only_when_the_map_commands():
     m = motor()
     m.step(Frame(ir=0.03))

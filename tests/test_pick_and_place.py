@@ -1,8 +1,8 @@
 """Seed 002 in the simulator: the Katana taught by a (simulated) person's hand, rewarded with the card.
 
-Runs the pick_and_place protocol's teaching phases (demonstrations, rewarded reproductions, the test
-series) headless, with the cognitive-map learner and the kinesthetic teacher acting only through
-HumanInput, and checks what 002 reports for them.
+Runs the whole pick_and_place session headless (demonstrations, rewarded reproductions, the test series,
+the reversal taught by taking the arm mid-way, the test series after it) with the cognitive-map learner
+and the kinesthetic teacher acting only through HumanInput, and checks what 002 reports.
 """
 
 import numpy as np
@@ -12,13 +12,11 @@ from sim.world import World, WorldConfig
 from studies.clock import FastClock
 from studies.learners import make_learner
 from studies.protocol import load_named
-from studies.results_pick_and_place import _state_density
+from studies.results_pick_and_place import key_results, rewards_to_switch
 from studies.schedule import compile_schedule
 from studies.session import Session
 from studies.session_log import LogRates, SessionLog
 from studies.simulated import make_participant
-
-TEACHING_EPISODES = 12  # demo + 2 reproductions per colour, then 3 red and 3 green test cans
 
 
 class NullRecorder:
@@ -27,40 +25,82 @@ class NullRecorder:
 
 
 @pytest.fixture(scope="module")
-def taught():
+def session():
     protocol = load_named("pick_and_place")
     schedule = compile_schedule(protocol, 0).participants[0]
     world = World(WorldConfig())
     world.reset(protocol.scenario, 0)
     learner = make_learner(protocol, np.random.default_rng(0))
-    teacher = make_participant("kinesthetic_teacher", schedule.code, np.random.default_rng(0))
+    # the teacher's randomness as `dyad run pick_and_place --seed 0` draws it
+    rng = np.random.default_rng(np.random.SeedSequence(0, spawn_key=(schedule.index, 9)))
+    teacher = make_participant("kinesthetic_teacher", schedule.code, rng)
     log = SessionLog(NullRecorder(), world, schedule.code, learner.name, LogRates())
-    session = Session(world, learner, teacher, schedule, protocol.scenario, log, FastClock(), 0)
-    results = [session.run_episode() for _ in range(TEACHING_EPISODES)]
-    yield world, learner, teacher, results
+    results = Session(world, learner, teacher, schedule, protocol.scenario, log, FastClock(), 0).run()
+    run = {"world": world, "learners": {schedule.code: learner}, "participants": {schedule.code: teacher}}
+    summary = key_results(protocol, {schedule.code: results}, run)
+    yield world, learner, teacher, results, summary
     world.close()
 
 
-def test_one_demonstration_per_colour_is_reproduced(taught):
-    _, _, teacher, results = taught
-    by_phase = {}
+def _by_phase(results):
+    by = {}
     for r in results:
-        by_phase.setdefault(r.phase, []).append(r)
-    assert [r.outcome for r in by_phase["demo_red"]] == ["box1"]
-    assert [r.outcome for r in by_phase["demo_green"]] == ["box2"]
-    # the robot alone carries each presented can into its demonstrated box (002 §III: 2 rewarded
-    # reproductions, then a series of red and green cans)
-    series = by_phase["series_red"] + by_phase["series_green"]
-    accuracy = sum(r.success for r in series) / len(series)
-    print(f"reproduction accuracy {accuracy:.2f} over {len(series)} test cans")
-    assert accuracy >= 0.9
-    reproductions = by_phase["reproduce_red"] + by_phase["reproduce_green"]
-    assert all(r.success for r in reproductions)
-    assert teacher.rewards == 6 and teacher.corrections == 0  # 2 demos + 4 reproductions rewarded
+        by.setdefault(r.phase, []).append(r)
+    return by
 
 
-def test_more_states_near_the_pick_up_place_than_between_the_boxes(taught):
-    world, learner, _, _ = taught
-    density = _state_density(learner, world)
-    print(density)
-    assert density["states_near_pickup"] > density["states_between_boxes"]  # 002 Fig. 6
+def test_one_demonstration_per_colour_is_reproduced(session):
+    _, _, teacher, results, summary = session
+    by = _by_phase(results)
+    assert [r.outcome for r in by["demo_red"]] == ["box1"]
+    assert [r.outcome for r in by["demo_green"]] == ["box2"]
+    # rewarded for another two reproductions each, then the robot alone sorts a series of cans
+    assert all(r.success for r in by["reproduce_red"] + by["reproduce_green"])
+    print(summary["reproduction_accuracy"], "over", len(by["series_red"] + by["series_green"]), "test cans")
+    assert summary["reproduction_accuracy"] >= 0.9
+    before = [h for h, r in zip(teacher.history, results, strict=True) if not r.phase.startswith(("reversal", "post"))]
+    assert not any(h["corrected"] for h in before)  # no correction before the reversal
+
+
+def test_the_reversal_is_taught_by_taking_the_arm_mid_way_and_rewarding_the_new_drop(session):
+    _, _, teacher, results, summary = session
+    by = _by_phase(results)
+    history = dict(zip(map(id, results), teacher.history, strict=True))
+    first = by["reversal_red"][0]
+    assert history[id(first)]["corrected"] and history[id(first)]["rewarded"] and first.outcome == "box2"
+    print("rewards to switch", summary["reversal_rewards_to_switch"], "corrections", summary["corrections"])
+    assert 1 <= summary["reversal_rewards_to_switch"] <= 3
+    # after the switch the robot drops the red can in box 2 by itself
+    last = by["reversal_red"][-1]
+    assert last.outcome == "box2" and not history[id(last)]["corrected"]
+    assert summary["post_reversal_accuracy"] >= 0.9
+
+
+def test_potentials_of_the_two_drops_cross_with_the_rewarded_corrections(session):
+    _, learner, _, results, summary = session
+    red = summary["box_potentials"]["red"]
+    i_rev = next(i for i, r in enumerate(results) if r.phase == "reversal_red")
+    assert red["box1"][i_rev - 1] > red["box2"][i_rev - 1]  # before the reversal box 1 wins for red
+    assert red["box2"][-1] > red["box1"][-1]  # at the end box 2
+    green = summary["box_potentials"]["green"]
+    assert green["box2"][i_rev - 1] > green["box1"][i_rev - 1] and green["box1"][-1] > green["box2"][-1]
+    # the last record is the map as it is now
+    now = learner.potentials_after(len(results) - 1, "red")
+    learner.map_.see_colour("red")
+    assert now == pytest.approx(learner.transition_potentials())
+
+
+def test_more_states_near_the_pick_up_place_than_between_the_boxes(session):
+    summary = session[4]
+    print({k: summary[k] for k in ("states", "states_near_pickup", "states_between_boxes")})
+    assert summary["states_near_pickup"] > summary["states_between_boxes"]  # 002 Fig. 6
+
+
+def test_rewards_to_switch_counts_rewarded_corrections_until_the_potentials_cross():
+    eps = [{"phase": "series_red", "corrected": False, "rewarded": False}] + [
+        {"phase": "reversal_red", "corrected": c, "rewarded": r}
+        for c, r in ((True, True), (True, False), (True, True), (False, True))
+    ]
+    red = {"box1": [0.8, 0.6, 0.6, 0.4, 0.3], "box2": [0.1, 0.3, 0.3, 0.5, 0.6]}
+    assert rewards_to_switch(eps, red) == 2  # the unrewarded correction does not count
+    assert rewards_to_switch(eps, {"box1": [1.0] * 5, "box2": [0.0] * 5}) is None

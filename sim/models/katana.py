@@ -35,7 +35,11 @@ KV = (4.0, 6.0, 4.0, 2.0, 0.8)
 FORCE_LIMIT = (8.0, 12.0, 8.0, 5.0, 2.0)  # [N m]
 FINGER_PIVOT = 0.068  # finger pivots beyond the wrist-roll frame along the tool axis [m]
 FINGER_X = 0.033  # finger pivot offset across the gripper [m]
-FINGER_LENGTH = 0.095
+# The fingers reach past the TCP (the grasp point between the pads), so that a can held at the TCP is
+# gripped around its middle; fingers ending at the TCP held it by their tips, and a can held there was
+# squeezed out along the tilted gripper axis as soon as it swung.
+FINGER_LENGTH = 0.115
+PAD = FINGER_LENGTH / 2  # each finger's two force pads (rear, front) cover half its length, the tip included
 IR_RANGE = 0.12  # [m]: beyond this the IR channels read zero reflectance
 ARM_RGBA = rgba(0.75, 0.55, 0.15)
 DARK_RGBA = rgba(0.2, 0.2, 0.22)
@@ -57,8 +61,8 @@ def katana_xml(pos: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> RobotXml:
           <joint name="{p}finger_{side}" axis="0 {s!r} 0" range="{vec(FINGER_RANGE)}" armature="0.001" damping="0.01"/>
           <geom name="{p}finger_{side}_geom" type="box" size="0.004 0.012 {FINGER_LENGTH / 2!r}"
                 pos="0 0 {FINGER_LENGTH / 2!r}" rgba="{DARK_RGBA}" friction="1.5 0.02 0.001" condim="4"/>
-          <site name="{p}force_{side}_rear" type="box" size="0.008 0.014 0.024" pos="{-s * 0.004!r} 0 0.024" rgba="0 0 0 0"/>
-          <site name="{p}force_{side}_front" type="box" size="0.008 0.014 0.024" pos="{-s * 0.004!r} 0 0.072" rgba="0 0 0 0"/>
+          <site name="{p}force_{side}_rear" type="box" size="0.008 0.014 {PAD / 2!r}" pos="{-s * 0.004!r} 0 {PAD / 2!r}" rgba="0 0 0 0"/>
+          <site name="{p}force_{side}_front" type="box" size="0.008 0.014 {PAD / 2 + 0.003!r}" pos="{-s * 0.004!r} 0 {1.5 * PAD!r}" rgba="0 0 0 0"/>
         </body>""")
     body = f"""
 <body name="{p}base" pos="{vec(pos)}" childclass="robot">
