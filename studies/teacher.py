@@ -227,10 +227,7 @@ class KinestheticTeacher:
             return
         # "The robot then waits until the teacher demonstrates how to move from the box to its initial
         # position" (002 §III): the teacher shows the way back to rest, which closes the loop.
-        here = view.body_position(WRIST)
-        yield from self._guide(
-            view, (here[0] + 0.1, here[1] * 0.5, REST_TCP[2] - 0.1), gripper_quat(_yaw(here[:2]), 0.3)
-        )
+        # The way back is a plain up-and-over movement: straight to rest.
         yield from self._guide(view, REST_TCP, gripper_quat(0.0, 0.0))
         yield [Release()]
 
