@@ -7,7 +7,9 @@
 - `ReachGrab`: the REACHGRAB program (REACH, then GRASP; 001's learned π* after SEARCH-TRACK) used as one
   action, with the arm as its procedural parameter (by the object's side, the other arm, both arms).
   Predicate: 0 while it runs, 1 when a hand touches the object (two fingertips) or grasps it, - when
-  it ends without (out of reach: the outstretched arm that 000 reads as pointing).
+  it ends without (out of reach: the outstretched arm that 000 reads as pointing). A failed REACHGRAB
+  gives its arm back: it withdraws to the ready posture (`withdraw_steps` at most) before it reports -,
+  so that each RG(obj) is a reach of its own, as a person sees it.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis import Monitor, Predicate, StepContext
+from learning.control_basis import JointPositionController, Monitor, Predicate, QuiescenceDetector, StepContext
 from learning.prospective import ContextBoundary
 from learning.schemas import Action, Grasp, Reach, SearchTrack
 
@@ -72,9 +74,12 @@ def object_monitor(boundary: ContextBoundary) -> Monitor:
 class _Arm:
     """One arm's REACH then GRASP."""
 
-    def __init__(self, kinematics: Any, side: str, dt: float, reach_steps: int):
-        self.side, self.reach_steps = side, reach_steps
+    def __init__(self, kinematics: Any, side: str, dt: float, reach_steps: int, withdraw_steps: int = 120):
+        self.side, self.reach_steps, self.withdraw_steps = side, reach_steps, withdraw_steps
         self.reach, self.grasp = Reach(kinematics, dt=dt), Grasp(dt=dt)
+        self.withdraw = JointPositionController(
+            "withdraw", f"{side}_arm", self.reach.posture, QuiescenceDetector(dt, 0.5 * 0.1**2), gain=3.0
+        )
         self.stage, self.steps = "reach", 0
 
     def start(self, ctx, rng) -> dict[str, np.ndarray]:
@@ -87,7 +92,7 @@ class _Arm:
         if self.stage == "reach":
             out = self.reach.step(c)
             if self.reach.predicate is P.NO_STIMULUS:
-                self.stage = "failed"
+                self.stage = "failed"  # nothing to reach for: the arm has not moved out
             elif self.reach.predicate is P.CONVERGED or self.steps > self.reach_steps:
                 self.grasp.start(c, rng)
                 self.stage = "grasp"
@@ -97,23 +102,34 @@ class _Arm:
             if self.grasp.predicate is P.CONVERGED:
                 self.stage = "grasped"
             elif self.grasp.predicate is P.NO_STIMULUS:
-                self.stage = "failed"
+                self.stage, self.steps = "withdraw", 0
+                self.grasp.stop()
+                self.withdraw.start()
             return out
+        if self.stage == "withdraw":
+            out = self.withdraw.step(c)
+            if self.withdraw.predicate is P.CONVERGED or self.steps > self.withdraw_steps:
+                self.withdraw.stop()
+                self.stage = "failed"
+            return {} if out is None else {f"{self.side}_arm": out[0]}
         return {}
 
     def stop(self) -> None:
         self.reach.stop()
         self.grasp.stop()
+        self.withdraw.stop()
 
 
 class ReachGrab(Action):
-    """RG(obj): REACH then GRASP at the object of interest with the arm(s) of `option`."""
+    """RG(obj): REACH then GRASP at the object of interest with the arm(s) of `option`, the head keeping
+    the object in view meanwhile (REACHGRAB's own SEARCH-TRACK, `tracker`): the program uses the head too.
+    Its step reads the gesture percept (the tracker) and seed 001's percept in it (`base`: the arms)."""
 
     name = "rg_obj"
 
-    def __init__(self, kinematics: Any, dt: float = 0.01, reach_steps: int = 500):
+    def __init__(self, kinematics: Any, dt: float = 0.01, reach_steps: int = 500, tracker: Any = None):
         super().__init__()
-        self.kinematics, self.dt, self.reach_steps = kinematics, dt, reach_steps
+        self.kinematics, self.dt, self.reach_steps, self.tracker = kinematics, dt, reach_steps, tracker
         self.option = "by_side"
         self.arms: list[_Arm] = []
         self.touched = False
@@ -124,22 +140,35 @@ class ReachGrab(Action):
         other = "left" if by_side == "right" else "right"
         return {"by_side": (by_side,), "other_arm": (other,), "both_arms": (by_side, other)}[self.option]
 
+    @staticmethod
+    def _base(ctx) -> StepContext:
+        p = ctx.percept
+        return StepContext(ctx.frame, getattr(p, "base", p), ctx.dt, ctx.side)
+
     def start(self, ctx, rng):
         self.rng, self.touched = rng, False
-        sides = self.sides(ctx)
+        base = self._base(ctx)
+        sides = self.sides(base)
         self.effectors = tuple(f"{s}_{part}" for s in sides for part in ("arm", "hand"))
+        if self.tracker is not None:
+            self.effectors += ("head",)
+            self.tracker.stop()
+            self.tracker.start(ctx, rng)
         self.arms = [_Arm(self.kinematics, s, self.dt, self.reach_steps) for s in sides]
         preset: dict[str, np.ndarray] = {}
         for arm in self.arms:
-            preset.update(arm.start(ctx, rng))
+            preset.update(arm.start(base, rng))
         self.predicate = P.DESCENDING
         return preset
 
     def step(self, ctx):
         out: dict[str, np.ndarray] = {}
+        if self.tracker is not None:
+            out.update(self.tracker.step(ctx))
+        base_ctx = self._base(ctx)
         for arm in self.arms:
-            out.update(arm.step(ctx, self.rng))
-        base = ctx.percept
+            out.update(arm.step(base_ctx, self.rng))
+        base = base_ctx.percept
         self.touched |= bool(base is not None and getattr(base, "tactile_events", 0))
         stages = {a.stage for a in self.arms}
         if self.touched or "grasped" in stages:
@@ -154,6 +183,8 @@ class ReachGrab(Action):
         super().stop()
         for arm in self.arms:
             arm.stop()
+        if self.tracker is not None:
+            self.tracker.stop()
 
     def controller_predicates(self):
         return {a.side: a.stage for a in self.arms}

@@ -59,7 +59,7 @@ class GestureConfig:
     max_actions: int = 8
     max_action_steps: int = 400
     look_s: float = 0.8  # ST(·) holds the feature centred this long before it counts as quiescent [s]
-    reach_steps: int = 500
+    reach_steps: int = 500  # a reach still short of the object after this long is at full stretch
     min_per_class: int = 3
     objects: tuple[str, ...] = ("red_block", "blue_cylinder", "yellow_ball", "green_box")
     # g as learned in an earlier session (feature, threshold [m], success below): a live session that
@@ -83,7 +83,9 @@ class GestureLearner:
         self.actions = {
             "st_human": FeatureSearchTrack("st_human", "human", dt=c.dt, dwell_s=c.look_s, **HUMAN_GRID),
             "st_obj": FeatureSearchTrack("st_obj", "object", dt=c.dt, dwell_s=c.look_s, **OBJECT_GRID),
-            "rg_obj": ReachGrab(kinematics, c.dt, c.reach_steps),
+            "rg_obj": ReachGrab(
+                kinematics, c.dt, c.reach_steps, FeatureSearchTrack("rg_track", "object", dt=c.dt, **OBJECT_GRID)
+            ),
         }
         self.reparameterisation = Reparameterisation()
         self.trials: list[tuple[list[float], bool]] = []  # (F at the entry state, touched)
@@ -123,11 +125,12 @@ class GestureLearner:
             raise ControlBasisError(f"no policy for stage {stage!r}; stages: {sorted(self.subs)}")
         return _labels(self.subs[stage].greedy_policy(self.sub_start(stage), max_len, through_goal=True))
 
-    def skeleton_action(self, state: tuple[str, ...]) -> str:
-        """Structure reuse: the gaze policy with ST(obj) swapped for RG(obj). RG(obj)'s predicate stands
-        where ST(obj)'s stood, its absorbing outcomes (1 or -) read as the completed gaze (1)."""
-        h, _, rg, m = state
-        gaze_state = (h, "1" if rg in ("1", "-") else rg, m)
+    def skeleton_action(self, state: tuple[str, ...], last: str) -> str:
+        """Structure reuse: the gaze policy with ST(obj) swapped for RG(obj). The gaze state is the one its
+        own last action left (ST(human) done: (1, X, m); ST(obj), or RG(obj) in its place, done:
+        (X, 1, m)), the monitor as it reads now; the gaze policy's choice there, ST(obj) read as RG(obj)."""
+        m = state[-1]
+        gaze_state = ("1", "X", m) if last == "st_human" else ("X", "1", m)
         a = self.subs["gaze"].q.greedy(gaze_state)
         return "rg_obj" if a == "st_obj" else a
 
@@ -181,7 +184,7 @@ class GestureLearner:
         velocities: dict[str, np.ndarray] = {}
         for name, a in self.actions.items():
             if a.predicate is not Predicate.NOT_RUNNING or name == self._fg:
-                velocities.update(a.step(base_ctx if name == "rg_obj" else ctx))
+                velocities.update(a.step(ctx))
         if self.monitor is not None:
             self.monitor.observe(base_ctx)
         for g, dq in velocities.items():
@@ -226,7 +229,7 @@ class GestureLearner:
             return self._label(False)
         self._tried.append(option)
         self.actions["rg_obj"].option = option
-        self._start("rg_obj", StepContext(ctx.frame, ctx.percept.base, ctx.dt))
+        self._start("rg_obj", ctx)
         return LearnerStep(self._command(), decision={"program": "REACHGRAB", "action": "rg_obj", "option": option})
 
     def _label(self, touched: bool) -> LearnerStep:
@@ -260,12 +263,13 @@ class GestureLearner:
         if self._n >= c.max_actions:
             return self._finish("no_help", False)
         if stage == "skeleton":
-            action, explored = self.skeleton_action(s), False
+            last = self._trace[-1] if self._trace else "st_obj"  # the program's own ST(obj) came first
+            action, explored = self.skeleton_action(s, last), False
         else:
             action, explored = sub.choose(s, self.rng, explore=learn)
         self._prev = (s, action, self.monitor.predicate)
         self._trace.append(action)
-        self._start(action, StepContext(ctx.frame, ctx.percept.base if action == "rg_obj" else ctx.percept, ctx.dt))
+        self._start(action, ctx)
         decision = {"state": list(s), "action": action, "explored": explored, "reward": reward,
                     "q": sub.q.value_dict(s), "target": self.target}  # fmt: skip
         return LearnerStep(self._command(), decision=decision, status=LABELS[action])
@@ -276,7 +280,7 @@ class GestureLearner:
             new.option = "by_side"
         new.stop()
         if ctx.percept is None:
-            ctx = StepContext(ctx.frame, self.perception.perceive(ctx.frame) if name != "rg_obj" else None, ctx.dt)
+            ctx = StepContext(ctx.frame, self.perception.perceive(ctx.frame), ctx.dt)
         preset = new.start(ctx, self.rng)
         for other in self.actions.values():
             if other is not new and set(other.effectors) & set(new.effectors):

@@ -172,6 +172,8 @@ class GestureParticipant:
         if self._fix_dir is None or np.arccos(np.clip(gaze @ self._fix_dir, -1, 1)) > 0.03:
             self._fix_dir, self._fix_since = gaze.copy(), t  # the head moves: no fixation yet
         elif t - self._fix_since > 0.3:
+            if self._fixation == "person":
+                self._contact_at = t  # it is looking at me (eye contact lasts as long as the look)
             to_person = (person - eye) / np.linalg.norm(person - eye)
             at_person = np.arccos(np.clip(gaze @ to_person, -1, 1)) < 0.4
             target = "person" if at_person else self._read(view, eye, gaze, 0.0)

@@ -140,3 +140,84 @@ def key_results(protocol: Protocol, results: dict[str, list[EpisodeResult]], run
             }
         )
     return out
+
+
+def check(gaze: dict[str, Any], pointing: dict[str, Any]) -> dict[str, bool]:
+    """The claims of 000 the issue asks to show, for one seed's gaze and pointing summaries."""
+    reach = gaze.get("reach_limit_m") or 0.0
+    ci = gaze.get("test_success_ci95") or [0.0, 0.0]
+    steps = pointing.get("training_episodes_to_policy")
+    return {
+        "gaze greedy policy alternates ST(human) and ST(obj)": alternates(gaze.get("greedy_policy") or [], GAZE),
+        "gaze test success above the baseline 0.25, with its Wilson 95 % interval": (gaze.get("test_success_rate") or 0)
+        > BASELINE
+        and ci[0] > BASELINE,
+        "pointing policy within 30 training episodes": steps is not None and steps <= 30,
+        "pointing test success above gaze's": (pointing.get("test_success_rate") or 0)
+        > (gaze.get("test_success_rate") or 1),
+        "reused skeleton measured": pointing.get("reused_skeleton_success_rate") is not None,
+        # g separates touches from failures: fingertips reach past the grasp point of sim/reach.py's limit
+        "boundaries within 0.15 m beyond the reach limit": all(
+            s.get("boundary_x_m") is not None and 0.0 < s["boundary_x_m"] - reach < 0.15 for s in (gaze, pointing)
+        ),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run gaze and pointing for several seeds (`--jobs` runs at a time), check 000's claims, draw the
+    figures: python -m studies.results_gestures --seeds 0 1 2 --out runs/gestures"""
+    import argparse
+    import json
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from studies.plots_gestures import main as plots
+
+    parser = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--out", type=Path, default=Path("runs/gestures"))
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--figures", type=Path, default=Path("docs/figures"))
+    parser.add_argument("--no-run", action="store_true", help="only check and plot runs already there")
+    args = parser.parse_args(argv)
+    runs = [(p, s, args.out / f"{p}_s{s}") for s in args.seeds for p in ("gaze", "pointing")]
+    walls: dict[Path, float] = {}
+    if not args.no_run:
+        pending, running = list(runs), {}
+        while pending or running:
+            while pending and len(running) < args.jobs:
+                p, s, d = pending.pop(0)
+                cmd = [sys.executable, "-m", "server.cli", "run", p, "--seed", str(s), "--out", str(d), "--quiet"]
+                running[d] = (subprocess.Popen(cmd), time.monotonic())
+            for d, (proc, t0) in list(running.items()):
+                if proc.poll() is not None:
+                    walls[d] = time.monotonic() - t0
+                    del running[d]
+                    if proc.returncode:
+                        print(f"{d}: dyad run failed ({proc.returncode})", file=sys.stderr)
+            time.sleep(1.0)
+    ok = True
+    for s in args.seeds:
+        g, p = (json.loads((args.out / f"{k}_s{s}" / "summary.json").read_text()) for k in ("gaze", "pointing"))
+        wall = ", ".join(
+            f"{k} {walls[args.out / f'{k}_s{s}']:.0f} s"
+            for k in ("gaze", "pointing")
+            if args.out / f"{k}_s{s}" in walls
+        )
+        print(f"seed {s} ({wall or 'not run now'}): gaze {g['greedy_policy']} {g['test_success_rate']} "
+              f"{g['test_success_ci95']} {g['success_rate_by_profile']} boundary {g['boundary_x_m']}; pointing "
+              f"{p['greedy_policy']} to policy {p['training_episodes_to_policy']} test {p['test_success_rate']} "
+              f"skeleton {p['reused_skeleton_success_rate']} boundary {p['boundary_x_m']}")  # fmt: skip
+        for name, passed in check(g, p).items():
+            ok &= passed
+            print(f"    {'ok  ' if passed else 'FAIL'} {name}")
+    gaze_dirs = [str(args.out / f"gaze_s{s}") for s in args.seeds]
+    pointing_dirs = [str(args.out / f"pointing_s{s}") for s in args.seeds]
+    plots(["--gaze", *gaze_dirs, "--pointing", *pointing_dirs, "--out", str(args.figures)])
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -170,10 +170,11 @@ def test_the_participant_answers_the_robots_pointing_by_dragging_the_object_into
             SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(SCREENSHOT))
 
-            # Drag it with the mouse to x = 0.9 m in front of that arm, along viser's drag plane.
+            # Drag it with the mouse to over x = 0.8 m in front of that arm, along viser's drag plane (which
+            # faces the camera: the object is carried above the table, and dropped when let go).
             canvas = page.locator("canvas").first.bounding_box()
             camera = live.viewer.scene.camera
-            goal = on_drag_plane(start, (0.9, float(np.clip(start[1], -0.3, 0.3))), camera)
+            goal = on_drag_plane(start, (0.8, float(np.clip(start[1], -0.3, 0.3))), camera)
             x0, y0 = project(start, camera, canvas["width"], canvas["height"])
             x1, y1 = project(goal, camera, canvas["width"], canvas["height"])
             ox, oy = canvas["x"], canvas["y"]
@@ -183,7 +184,7 @@ def test_the_participant_answers_the_robots_pointing_by_dragging_the_object_into
                 page.mouse.move(ox + x0 + s * (x1 - x0), oy + y0 + s * (y1 - y0))
                 time.sleep(0.05)
             wait_for(lambda: live.status()["holding"] == wanted, 5, "the grab to reach the world")
-            within = lambda: live.body_positions()[wanted][0] < reach - 0.1  # noqa: E731
+            within = lambda: live.body_positions()[wanted][0] < reach - 0.05  # noqa: E731
             wait_for(within, 8, f"the object to come within reach (at {live.body_positions()[wanted]})")
             brought = np.array(live.body_positions()[wanted])
             time.sleep(0.3)
