@@ -5,7 +5,7 @@
    the failure the program's own (`Reparameterisation`).
 2. From the trials' features F and outcomes, a decision tree with the entropy criterion (C4.5's) finds
    the context feature f_j and the boundary g that predicts failure (g = 0) and success (g = 1):
-   `find_context`, a one-split tree over all features, so f_j is the feature of highest information gain.
+   `find_context`, a one-split tree per feature, so f_j is the feature of highest information gain.
 3. `backtrack`: along the policy's trace to the failure, back to the earliest state from which f_j has
    been observable without a break: there the repair begins.
 4. `SubMDP`: a separate Q-learning problem over the available actions whose goal is the transition
@@ -56,11 +56,20 @@ class ContextBoundary:
         return {k: None if isinstance(v, float) and not np.isfinite(v) else v for k, v in out.items()}
 
 
+def _entropy(v: np.ndarray) -> float:
+    p = np.array([v.mean(), 1 - v.mean()])
+    p = p[p > 0]
+    return float(-(p * np.log2(p)).sum())
+
+
 def find_context(
-    features: np.ndarray, labels: Sequence[bool], names: Sequence[str], min_per_class: int = 3
+    features: np.ndarray, labels: Sequence[bool], names: Sequence[str], min_per_class: int = 3, tie: float = 0.05
 ) -> ContextBoundary | None:
-    """f_j and g from trials (F, success): the root split of an entropy decision tree over the features
-    observed in every trial. None without `min_per_class` trials of each outcome or any split."""
+    """f_j and g from trials (F, success): on each feature observed in every trial, the root split of an
+    entropy decision tree; the split of highest information gain wins, a later feature having to beat an
+    earlier one by more than `tie` [bits] (as Algorithm 1's boundary does: with few trials several
+    features may separate them, and F lists the object's position first). None without `min_per_class`
+    trials of each outcome or any split."""
     from sklearn.tree import DecisionTreeClassifier  # imported where used: `import learning` stays light
 
     X, y = np.asarray(features, float), np.asarray(labels, bool)
@@ -68,27 +77,21 @@ def find_context(
         raise ControlBasisError(f"features must be (trials, {len(names)}), got {X.shape} for {len(y)} labels")
     if min(int(y.sum()), int((~y).sum())) < min_per_class:
         return None
-    usable = np.flatnonzero(np.isfinite(X).all(axis=0))
-    if not len(usable):
+    best = None
+    for j in np.flatnonzero(np.isfinite(X).all(axis=0)):
+        t = DecisionTreeClassifier(criterion="entropy", max_depth=1, random_state=0).fit(X[:, [j]], y).tree_
+        if t.node_count < 3:
+            continue
+        left = X[:, j] <= t.threshold[0]
+        gain = _entropy(y) - (left.mean() * _entropy(y[left]) + (~left).mean() * _entropy(y[~left]))
+        if best is None or gain > best[0] + tie:
+            best = (gain, int(j), float(t.threshold[0]), left)
+    if best is None:
         return None
-    tree = DecisionTreeClassifier(criterion="entropy", max_depth=1, random_state=0).fit(X[:, usable], y)
-    t = tree.tree_
-    if t.node_count < 3:
-        return None
-    j = int(usable[t.feature[0]])
-    left = X[:, j] <= t.threshold[0]
+    gain, j, threshold, left = best
     success_below = bool(y[left].mean() > y[~left].mean())
     pred = left if success_below else ~left
-
-    def h(v: np.ndarray) -> float:
-        p = np.array([v.mean(), 1 - v.mean()])
-        p = p[p > 0]
-        return float(-(p * np.log2(p)).sum())
-
-    gain = h(y) - (left.mean() * h(y[left]) + (~left).mean() * h(y[~left]))
-    return ContextBoundary(
-        str(names[j]), j, float(t.threshold[0]), success_below, float((pred == y).mean()), float(gain), len(y)
-    )
+    return ContextBoundary(str(names[j]), j, threshold, success_below, float((pred == y).mean()), float(gain), len(y))
 
 
 class Reparameterisation:

@@ -119,3 +119,13 @@ def test_the_merge_runs_the_repair_at_the_entry_while_g_is_0():
     assert merged.describe()[:2] == ["search_track", "repair while g = 0: ['st_human', 'st_obj']"]
     with pytest.raises(ControlBasisError):
         merge(REACHGRAB, ("0", "0", "0"), sub, ("X", "1", "0"))
+
+
+def test_a_tie_between_features_goes_to_the_earlier_one():
+    rng = np.random.default_rng(5)
+    F, ok = _trials(rng, n=8)
+    F[:, 2] = np.where(ok, 0.0, 1.0) + rng.normal(0, 0.01, 8)  # a later feature that separates as well
+    c = find_context(F, ok, NAMES)
+    assert c.feature == "obj_x" and c.information_gain == pytest.approx(
+        find_context(F[:, 2:], ok, NAMES[2:]).information_gain
+    )
