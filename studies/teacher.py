@@ -1,14 +1,19 @@
 """The kinesthetic teacher of seed 002, simulated: it hands cans over, moves the Katana by the wrist,
 presses the gripper button and shows the white card, through HumanInput only.
 
-Modes, per episode (the phase's `teacher` param), each starting by putting the episode's can on the
-pick-up place (taking it from wherever it is: storage, a box):
+Every episode starts with the teacher emptying the box the episode's can should go to (a can standing in
+a box is a pedestal for the next one) and putting the episode's can on the pick-up place (slid in low
+from the front, let go as soon as the robot takes it). Then, by the phase's `teacher` param:
 - `demonstrate`: take the wrist, guide the gripper around the can, wait for the grasp reflex, guide it
-  over the target box, press the gripper button, show the card once the can has dropped, let go;
-- `teach`: watch the robot; if it carries the can towards the other box, take the wrist mid-way, guide
-  it over the target box and press the button (a correction); show the card after a drop in the target box;
+  over the target box, press the gripper button, show the card once the can has dropped, show the way
+  back to rest and let go;
+- `teach`: watch the robot; if it carries the can towards another box, take the wrist mid-way, guide
+  it over the target box and press the button (a correction: only the way to the box, 002 §IV); show
+  the card after a drop in the target box;
 - `watch`: hand the can over and only watch (a test: no card, no correction).
-The teacher sees what a person sees (PersonView): where the cans, the gripper and the wrist are.
+In every mode, when the robot stands still beside the can with its gripper open, the teacher pushes the
+can into the gripper (`helps`). The session's seed varies the person from episode to episode (`_vary`).
+The teacher sees what a person sees (PersonView): the cans, the gripper, the wrist, the robot's status.
 """
 
 from __future__ import annotations
