@@ -115,6 +115,10 @@ class CognitiveMapLearner:
     def update(self, frame: SensorFrame) -> None:
         self._observe(frame)
 
+    def episode_reward(self) -> float:
+        """The episode's reward: r(t) = 1 while white fills the view (002), integrated over time [s]."""
+        return round(self.episode_reward_, 6)
+
     def end_episode(self, outcome: EpisodeOutcome) -> None:
         self.map_.reset_trajectory()
         self.episode_weights_.append(

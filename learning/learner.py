@@ -76,3 +76,11 @@ class Learner(Protocol):
     def state_dict(self) -> dict[str, Any]: ...
 
     def load_state_dict(self, state: dict[str, Any]) -> None: ...
+
+
+@runtime_checkable
+class ReportsEpisodeReward(Protocol):
+    """A learner whose episodes the session's judge ends (from where things came to rest, not from the
+    learner) says what reward it received meanwhile, by its own measure; the episode's reward is that."""
+
+    def episode_reward(self) -> float: ...

@@ -9,6 +9,7 @@ flushed to the MCAP file and checkpointed (world state, learner state, cursor).
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -16,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from learning.learner import EpisodeInfo, EpisodeOutcome, Learner
+from learning.learner import EpisodeInfo, EpisodeOutcome, Learner, ReportsEpisodeReward
 from sim.errors import InvalidInputError
 from sim.inputs import Grab, Release
 from sim.world import World
@@ -138,8 +139,11 @@ class Session:
             if self.clock.wait_until(obs.time) > 0.005:
                 self.late_steps += 1
         self._obs = obs
+        by_learner = done is not None and done is step.done
         if done is None:
             done = verdict or EpisodeOutcome(reason, 0.0, False if reason == "timeout" else None)
+        if not by_learner and isinstance(self.learner, ReportsEpisodeReward):  # the judge or the clock ended it
+            done = dataclasses.replace(done, reward=self.learner.episode_reward())
         self.learner.end_episode(done)
         self.participant.end_episode(done.outcome)
         start = self.log.offset + t_start

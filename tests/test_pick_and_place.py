@@ -62,6 +62,17 @@ def test_one_demonstration_per_colour_is_reproduced(session):
     assert not any(h["corrected"] for h in before)  # no correction before the reversal
 
 
+def test_an_episodes_reward_is_the_white_card_time_the_robot_saw(session):
+    """The judge ends these episodes, so their reward is the learner's own: r(t) = 1 while white fills its
+    view, integrated; the card is up for 0.9-1.5 s after a rewarded drop, and never in a test series."""
+    _, _, teacher, results, _ = session
+    for h, r in zip(teacher.history, results, strict=True):
+        if h["rewarded"]:
+            assert 0.5 <= r.reward <= 2.0, (r.phase, r.index, r.reward)
+        elif r.phase.startswith("series") or r.phase.startswith("post"):
+            assert r.reward == 0.0, (r.phase, r.index, r.reward)
+
+
 def test_the_reversal_is_taught_by_taking_the_arm_mid_way_and_rewarding_the_new_drop(session):
     _, _, teacher, results, summary = session
     by = _by_phase(results)
