@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from server.drag_plane import along_table
 from server.scene_batches import BatchPoser, GeomBatch, batch_geoms, stack_poses
 from sim.geometry import GeomSpec, Pose
 from sim.inputs import Drag, Grab, HideCard, HumanInput, Presence, Press, Release, ShowCard
@@ -113,6 +114,7 @@ class SceneViewer:
         self.port = self.server.get_port()
         self._lock = threading.Lock()  # publish and set_status may come from different threads
         self._dragging: int | None = None  # the client holding something; others cannot grab meanwhile
+        self._drag_height: float | None = None  # a Shift-drag's level [m]: it moves along the table
         self._card_timer: asyncio.TimerHandle | None = None
         self._moving: list[_Node] = []
         self._body_order: list[str] = []
@@ -191,6 +193,10 @@ class SceneViewer:
         async def _(event) -> None:
             self._on_drag(event, bodies)
 
+        @handle.on_drag("left", modifier="shift")
+        async def _(event) -> None:
+            self._on_drag(event, bodies, along_table=True)
+
     def publish(self, poses: list[Pose]) -> None:
         """Send the moving bodies' current poses (from the session thread, ~30 Hz)."""
         names, body_pos, body_quat = stack_poses(poses)
@@ -225,7 +231,10 @@ class SceneViewer:
             with gui.add_folder("Instructions"):
                 gui.add_markdown(self._instructions)
         with gui.add_folder("Your hands"):
-            gui.add_markdown("Drag the robot's arm or an object with the mouse to move it.")
+            gui.add_markdown(
+                "Drag the robot's arm or an object with the mouse to move it; hold **Shift** while dragging "
+                "to slide it along the table."
+            )
             show = gui.add_button(
                 "Show white card", hint=f"Hold the white card up to the robot's camera for {CARD_SECONDS:g} s"
             )
@@ -288,19 +297,29 @@ class SceneViewer:
                 self._status.content = text
 
     # -- interaction ----------------------------------------------------------------------------------
-    def _on_drag(self, event, bodies: list[str]) -> None:
-        """A mesh drag from the browser: start → Grab, update → Drag, end → Release (one client at a time)."""
+    def _on_drag(self, event, bodies: list[str], along_table: bool = False) -> None:
+        """A mesh drag from the browser: start → Grab, update → Drag, end → Release (one client at a time).
+        With Shift (`along_table`) the target follows the pointer over the level plane of the grab point."""
         if event.phase == "start":
             if self._dragging is not None or event.instance_index is None:
                 return
             self._dragging = event.client_id
-            self._submit(Grab(bodies[event.instance_index], tuple(event.start_position), tuple(event.end_position)))
+            point = tuple(event.start_position)
+            self._drag_height = point[2] if along_table else None
+            self._submit(Grab(bodies[event.instance_index], point, self._drag_target(event)))
         elif event.client_id == self._dragging:
             if event.phase == "update":
-                self._submit(Drag(tuple(event.end_position)))
+                self._submit(Drag(self._drag_target(event)))
             elif event.phase == "end":
                 self._dragging = None
                 self._submit(Release())
+
+    def _drag_target(self, event) -> tuple[float, float, float]:
+        pointer = tuple(event.end_position)
+        if self._drag_height is None:
+            return pointer
+        level = along_table(event.client.camera.position, pointer, self._drag_height)
+        return level if level is not None else (pointer[0], pointer[1], self._drag_height)
 
     @property
     def client_count(self) -> int:

@@ -179,6 +179,29 @@ def test_participant_sees_the_katana_drags_its_wrist_and_shows_the_card(studio, 
         wait_for(lambda: white_fraction(live.last_observation.images["pickup_camera"]) > 0.3, 5, "the card")
         assert before < 0.05
         wait_for(lambda: not live.status()["card_shown"], 8, "the card to go down again")
+
+        # Shift-drag the green can up the screen: it slides over the table, away from the viewer.
+        can0 = np.array(live.body_positions()["green_can"])
+        cx, cy = project(can0, camera, canvas["width"], canvas["height"])
+        cx, cy = cx + canvas["x"], cy + canvas["y"]
+        page.keyboard.down("Shift")
+        page.mouse.move(cx, cy)
+        page.mouse.down()
+        heights = []
+        for i in range(1, 16):
+            page.mouse.move(cx, cy - 5 * i)
+            time.sleep(0.05)
+            heights.append(live.body_positions()["green_can"][2])
+        wait_for(lambda: live.status()["holding"] == "green_can", 5, "the can in the person's hand")
+        time.sleep(0.6)
+        page.mouse.up()
+        page.keyboard.up("Shift")
+        wait_for(lambda: live.status()["holding"] is None, 5, "the can let go")
+        time.sleep(0.5)
+        can1 = np.array(live.body_positions()["green_can"])
+        assert np.linalg.norm(can1[:2] - can0[:2]) > 0.05, (can0, can1)  # it moved over the table
+        # never lifted (in the view's plane the same drag would raise it); pulled by its top it may tip at the end
+        assert max(heights) - can0[2] < 0.03 and can1[2] < can0[2] + 0.01, (can0, can1, max(heights))
     finally:
         page.close()
         httpx.post(f"{base}/api/sessions/{sid}/stop", headers=EXP, timeout=30)

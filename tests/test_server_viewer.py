@@ -136,3 +136,36 @@ def test_the_presence_box_follows_the_world_and_only_a_persons_tick_is_an_input(
     assert events == [Presence(not start)]
     viewer.show_presence(start)
     assert box.value is start and events == [Presence(not start)]
+
+
+def test_a_shift_drag_slides_along_the_table_under_the_pointer(katana_viewer):
+    """With Shift the target is where the pointer's ray from the camera meets the level of the grab point:
+    the camera-facing plane's point and the level point lie on one ray, and the height never changes."""
+    _, viewer, events = katana_viewer
+    events.clear()
+    eye = np.array([1.2, 0.0, 1.0])
+    camera = SimpleNamespace(camera=SimpleNamespace(position=eye))
+    grab = (0.4, 0.0, 0.25)  # the can on the pick-up place
+    pointer = (0.5, 0.1, 0.35)  # on the view's plane: above and beside where the ray lands
+    start = drag_event("start", index=1, start=grab, end=grab)
+    viewer._on_drag(SimpleNamespace(**vars(start), client=camera), ["katana_link5", "red_can"], along_table=True)
+    update = SimpleNamespace(**vars(drag_event("update", start=grab, end=pointer)), client=camera)
+    viewer._on_drag(update, ["katana_link5", "red_can"], along_table=True)
+    viewer._on_drag(drag_event("end"), ["katana_link5", "red_can"])
+    grabbed, dragged, released = events
+    assert grabbed == Grab("red_can", grab, grab) and released == Release()
+    target = np.array(dragged.target)
+    assert target[2] == grab[2]
+    ray, to_pointer = target - eye, np.array(pointer) - eye
+    assert np.linalg.norm(np.cross(ray, to_pointer)) < 1e-9 and ray @ to_pointer > 0  # on the pointer's ray
+    assert target[0] < pointer[0] and target[1] > pointer[1]  # level: further along the ray than the plane
+
+
+def test_along_table_refuses_rays_that_never_meet_the_level():
+    from server.drag_plane import along_table
+
+    assert along_table((0, 0, 1), (1, 0, 1.2), 0.5) is None  # pointing up, away from the table
+    assert along_table((0, 0, 1), (1, 0, 1.0), 0.5) is None  # level with the eye
+    assert along_table((0, 0, 1), (1, 0, 0.999), 0.5) is None  # meets it 500 m away
+    assert along_table((0, 0, 1), (float("nan"), 0, 0.5), 0.5) is None
+    assert along_table((0, 0, 1), (0.5, 0.5, 0.5), 0.5) == (0.5, 0.5, 0.5)
