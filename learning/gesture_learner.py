@@ -55,6 +55,7 @@ class GestureConfig:
     q_initial: float = 0.2  # untried actions look a little better: systematic exploration
     action_cost: float = -0.2
     goal_reward: float = 1.0
+    lam: float = 0.6  # Q(λ) in the sub-MDP: the help that comes during a later look rewards the gesture too
     dt: float = 0.01
     max_actions: int = 8
     max_action_steps: int = 400
@@ -99,7 +100,7 @@ class GestureLearner:
                                             float("nan"), float("nan"), 0)  # fmt: skip
             self.entry = FOUND
         self.subs = {
-            k: SubMDP(a, c.alpha, c.gamma, c.epsilon, c.q_initial, c.goal_reward, c.action_cost)
+            k: SubMDP(a, c.alpha, c.gamma, c.epsilon, c.q_initial, c.goal_reward, c.action_cost, c.lam)
             for k, a in STAGE_ACTIONS.items()
         }
         self.background_learned = False
@@ -112,25 +113,28 @@ class GestureLearner:
 
     # -- policies -------------------------------------------------------------------------------------
     def sub_state(self, stage: str) -> tuple[str, ...]:
+        """The sub-MDP's state: the predicates of its own actions (X until it has started them: the
+        program's ST(obj), which found the object, is the program's) and the object monitor."""
         names = STAGE_ACTIONS["pointing" if stage == "skeleton" else stage]
         m = "-" if self.monitor is None else str(self.monitor.predicate)
-        return (*(str(self.actions[n].predicate) for n in names), m)
+        return (*(str(self.actions[n].predicate) if n in self._sub_started else "X" for n in names), m)
 
     def sub_start(self, stage: str) -> tuple[str, ...]:
-        """The repair's first state: ST(obj) tracking the object, found beyond g (the entry state)."""
-        return ("X", "1", "0") if stage == "gaze" else ("X", "1", "X", "0")
+        """The repair's first state: none of its actions run yet, the object found beyond g."""
+        return ("X", "X", "0") if stage == "gaze" else ("X", "X", "X", "0")
 
     def greedy_policy(self, stage: str = "gaze", max_len: int = 4) -> list[str]:
         if stage not in self.subs:
             raise ControlBasisError(f"no policy for stage {stage!r}; stages: {sorted(self.subs)}")
         return _labels(self.subs[stage].greedy_policy(self.sub_start(stage), max_len, through_goal=True))
 
-    def skeleton_action(self, state: tuple[str, ...], last: str) -> str:
+    def skeleton_action(self, state: tuple[str, ...], last: str | None) -> str:
         """Structure reuse: the gaze policy with ST(obj) swapped for RG(obj). The gaze state is the one its
-        own last action left (ST(human) done: (1, X, m); ST(obj), or RG(obj) in its place, done:
-        (X, 1, m)), the monitor as it reads now; the gaze policy's choice there, ST(obj) read as RG(obj)."""
+        own last action left (none yet: (X, X, m); ST(human) done: (1, X, m); ST(obj), or RG(obj) in its
+        place, done: (X, 1, m)), the monitor as it reads now; the gaze policy's choice there, ST(obj) read
+        as RG(obj)."""
         m = state[-1]
-        gaze_state = ("1", "X", m) if last == "st_human" else ("X", "1", m)
+        gaze_state = ("X", "X", m) if last is None else ("1", "X", m) if last == "st_human" else ("X", "1", m)
         a = self.subs["gaze"].q.greedy(gaze_state)
         return "rg_obj" if a == "st_obj" else a
 
@@ -149,6 +153,7 @@ class GestureLearner:
         self._fg, self._steps, self._prev, self._n, self._reward = None, 0, None, 0, 0.0
         self._trace: list[str] = []
         self._tried: list[str] = []
+        self._sub_started: set[str] = set()
         self._closed, self._entry_F = False, None
         self._done: EpisodeOutcome | None = None
         self._mode = "program"
@@ -216,6 +221,7 @@ class GestureLearner:
             if self.monitor.predicate is Predicate.CONVERGED:
                 return self._finish("within_reach", True)
             self._mode = "repair"
+            self.subs["gaze" if self.stage == "gaze" else "pointing"].begin_episode()
             return self._repair_step(ctx, p, False)
         touched = fg.predicate is Predicate.CONVERGED
         self.reparameterisation.record(self._tried[-1], touched)
@@ -253,21 +259,22 @@ class GestureLearner:
         learn = self._learn and stage != "skeleton"
         reward = None
         if self._prev is not None:
-            ps, pa, pg = self._prev
+            ps, pa, pg, pe = self._prev
             reward = sub.reward(0 if pg is not Predicate.CONVERGED else 1, 1 if goal else 0)
             self._reward += reward
             if stage != "skeleton":
-                sub.update(ps, pa, reward, s, goal, learn)
+                sub.update(ps, pa, reward, s, goal, learn, pe)
         if goal:
             return self._finish("helped", True)
         if self._n >= c.max_actions:
             return self._finish("no_help", False)
         if stage == "skeleton":
-            last = self._trace[-1] if self._trace else "st_obj"  # the program's own ST(obj) came first
+            last = self._trace[-1] if self._trace else None
             action, explored = self.skeleton_action(s, last), False
         else:
             action, explored = sub.choose(s, self.rng, explore=learn)
-        self._prev = (s, action, self.monitor.predicate)
+        self._prev = (s, action, self.monitor.predicate, explored)
+        self._sub_started.add(action)
         self._trace.append(action)
         self._start(action, ctx)
         decision = {"state": list(s), "action": action, "explored": explored, "reward": reward,
@@ -329,7 +336,7 @@ class GestureLearner:
 
     def end_episode(self, outcome: EpisodeOutcome) -> None:
         if not self._closed and self._prev is not None and self._learn and self.stage in STAGE_ACTIONS:
-            s, a, _ = self._prev  # ended by the session (a timeout): the last action cost, nothing came
+            s, a, _, _ = self._prev  # ended by the session (a timeout): the last action cost, nothing came
             self.subs[self.stage].q.update(s, a, self.config.action_cost, terminal=True)
         for a in self.actions.values():
             a.stop()

@@ -138,10 +138,12 @@ class SubMDP:
         initial: float = 0.0,
         goal_reward: float = 1.0,
         action_cost: float = -0.2,
+        lam: float = 0.0,
     ):
         self.q = QLearner(actions, alpha, gamma, epsilon, initial)
-        self.goal_reward, self.action_cost = goal_reward, action_cost
+        self.goal_reward, self.action_cost, self.lam = goal_reward, action_cost, lam
         self.successors: dict[tuple[State, str], Counter] = {}
+        self.trace: list[tuple[State, str]] = []  # Watkins' Q(λ): the greedy pairs of this episode so far
 
     @property
     def actions(self) -> tuple[str, ...]:
@@ -154,10 +156,26 @@ class SubMDP:
     def choose(self, state: State, rng: np.random.Generator, explore: bool = True) -> tuple[str, bool]:
         return self.q.choose(state, rng, explore)
 
-    def update(self, s: State, a: str, r: float, s2: State, goal: bool, learn: bool = True) -> None:
+    def begin_episode(self) -> None:
+        self.trace = []
+
+    def update(
+        self, s: State, a: str, r: float, s2: State, goal: bool, learn: bool = True, explored: bool = False
+    ) -> None:
+        """One backup of (s, a); with λ > 0 its TD error also reaches the earlier pairs of the episode,
+        (γλ)^k for the pair k steps back (Watkins: an exploratory action cuts the trace)."""
         self.successors.setdefault((tuple(s), a), Counter())["goal" if goal else tuple(s2)] += 1
-        if learn:
-            self.q.update(s, a, r, s2, terminal=goal)
+        if not learn:
+            return
+        if explored:
+            self.trace = []
+        delta = self.q.update(s, a, r, s2, terminal=goal)
+        if self.lam > 0:
+            w = 1.0
+            for ps, pa in reversed(self.trace):
+                w *= self.q.gamma * self.lam
+                self.q.values(ps)[self.q.actions.index(pa)] += self.q.alpha * delta * w
+            self.trace.append((tuple(s), a))
 
     def greedy_policy(self, start: State, max_len: int = 6, through_goal: bool = False) -> list[str]:
         """The greedy actions from `start` along each pair's most frequent successor; with `through_goal`,

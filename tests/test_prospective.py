@@ -129,3 +129,21 @@ def test_a_tie_between_features_goes_to_the_earlier_one():
     assert c.feature == "obj_x" and c.information_gain == pytest.approx(
         find_context(F[:, 2:], ok, NAMES[2:]).information_gain
     )
+
+
+def test_q_lambda_passes_a_late_goal_back_to_the_gesture_that_caused_it():
+    plain, traced = (SubMDP(("st_human", "st_obj"), lam=lam) for lam in (0.0, 0.8))
+    path = [(("X", "X", "0"), "st_human"), (("1", "X", "0"), "st_obj"), (("X", "1", "0"), "st_obj")]
+    for sub in (plain, traced):
+        sub.begin_episode()
+        for k, (s, a) in enumerate(path):
+            last = k == len(path) - 1
+            s2 = ("X", "1", "1") if last else path[k + 1][0]
+            sub.update(s, a, sub.reward(0, 1 if last else 0), s2, goal=last)
+    first = ("X", "X", "0")
+    assert plain.q.value_dict(first)["st_human"] == pytest.approx(0.3 * -0.2)  # one step back: only its cost
+    gain = traced.q.value_dict(first)["st_human"] - plain.q.value_dict(first)["st_human"]
+    assert gain > 0.05 and traced.q.value_dict(first)["st_human"] > 0  # the help at the end reaches the first look
+    traced.begin_episode()
+    traced.update(first, "st_obj", -0.2, ("X", "1", "0"), goal=False, explored=True)
+    assert traced.trace == [(first, "st_obj")]  # an exploratory action cut the trace
