@@ -37,8 +37,8 @@ def _save(fig, path: Path) -> Path:
 
 
 def fig6(gaze: list[dict], out: Path) -> Path:
-    """Mean reward per state transition: the 15 training episodes, then test episodes 1-10 (mean over the
-    test subjects), averaged over seeds (cf. 000 Fig. 6)."""
+    """Mean reward per state transition: training rounds 1-15 (mean over the training subjects), then test
+    rounds 1-10 (mean over the test subjects), averaged over seeds (cf. 000 Fig. 6)."""
     plt = _plt()
     rows = [s["learning_curve"]["training"] + s["learning_curve"]["test"] for s in gaze]
     n = min(len(r) for r in rows)
@@ -51,7 +51,7 @@ def fig6(gaze: list[dict], out: Path) -> Path:
         ax.fill_between(x, Y.min(axis=0), Y.max(axis=0), alpha=0.2, label="range over seeds")
     ax.axvline(n_train + 0.5, color="k", linestyle="--", linewidth=1)
     ax.text(n_train + 0.7, ax.get_ylim()[1] * 0.9, "test", fontsize=8)
-    ax.set_xlabel("episode (1-15 training, over the 5 training subjects; then test, mean over test subjects)")
+    ax.set_xlabel("round (1-15 training: mean over the 5 training subjects; then test: mean over the 10 test subjects)")
     ax.set_ylabel("reward per state transition")
     ax.set_title("Gaze gesture learning curve (cf. 000 Fig. 6)", fontsize=10)
     ax.legend(fontsize=8)

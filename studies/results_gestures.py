@@ -114,7 +114,7 @@ def key_results(protocol: Protocol, results: dict[str, list[EpisodeResult]], run
                     k: sum(1 for c in test_subjects if profiles.get(c) == k) for k in sorted(by_profile)
                 },
                 "learning_curve": {
-                    "training": _curve(phases.get("gaze_train", []), per_subject=False),
+                    "training": _curve(phases.get("gaze_train", []), per_subject=True),
                     "test": _curve(phases.get("gaze_test", []), per_subject=True),
                 },
                 "training_episodes_to_policy": episodes_to_policy(gaze_train, "gaze", GAZE),

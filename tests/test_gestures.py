@@ -28,7 +28,7 @@ def test_the_protocols_keep_000s_numbers():
     ):
         schedule = compile_schedule(protocol, 0)
         eps = [e for p in schedule.participants for e in p.episodes]
-        assert sum(e.phase == train for e in eps) == (15 if protocol is gaze else 30)
+        assert sum(e.phase == train for e in eps) == (75 if protocol is gaze else 30)  # 15 a subject; 000's 30
         assert all(
             sum(e.phase == test for e in p.episodes) == n_test for p in schedule.participants if p.role == "test"
         )
@@ -62,7 +62,7 @@ def test_the_key_results_arithmetic():
     assert episodes_to_policy([_r(0, bad)], "gaze", tuple(good)) is None
 
 
-SHORT = {"arm_length": 6, "gaze_train": 4, "gaze_test": 3}
+SHORT = {"arm_length": 6, "gaze_train": 3, "gaze_test": 3}
 
 
 def _short_gaze(tmp_path: Path) -> Path:
