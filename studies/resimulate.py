@@ -139,7 +139,7 @@ def resimulate(recording: str | Path, out: str | Path, learner_config: dict[str,
     meta, episodes, inputs, outcomes = _recorded(recording)
     for key in ("protocol", "protocol_hash", "seed", "participant"):
         if key not in meta:
-            raise StudiesError(f"{recording.name}: metadata lacks {key!r}; only `dyad run` sessions re-simulate")
+            raise StudiesError(f"{recording.name}: metadata lacks {key!r}; only sessions of a protocol re-simulate")
     protocol = resolve_protocol(str(meta["protocol"]))
     if protocol.hash != meta["protocol_hash"]:
         raise StudiesError(

@@ -85,7 +85,7 @@ def test_recordings_that_cannot_be_rerun_as_they_were_are_refused(demo, tmp_path
     bare = tmp_path / "bare.mcap"
     with SessionRecorder.open(bare, {"session_id": "x"}):
         pass
-    with pytest.raises(StudiesError, match="only `dyad run` sessions"):
+    with pytest.raises(StudiesError, match="only sessions of a protocol re-simulate"):
         resimulate(bare, tmp_path / "out2.mcap")
 
 
@@ -99,3 +99,47 @@ def test_a_learner_carried_over_from_the_previous_participant_is_loaded_from_the
     next(out.glob("checkpoints/*_P01.npz")).unlink()
     with pytest.raises(StudiesError, match="carries over from P01"):
         resimulate(second, tmp_path / "p02b.mcap")
+
+
+def test_a_live_studio_session_re_simulates_exactly(tmp_path):
+    """A participant's live session (inputs through the API at real time, a real-time clock, the viewer)
+    re-runs from its recording with the same joint states: the inputs are applied at the control step
+    they were recorded at, whatever the wall clock did."""
+    import time
+
+    from fastapi.testclient import TestClient
+
+    from server.app import create_app
+    from server.settings import Settings
+
+    token = "experimenter-token-for-the-live-resim-test"
+    exp = {"Authorization": f"Bearer {token}"}
+    app = create_app(Settings(experimenter_token=token, data_dir=tmp_path, viser_port_start=9100))
+    with TestClient(app) as c:
+        r = c.post("/api/sessions", json={"protocol": "demo", "participant": 0, "start": True}, headers=exp)
+        assert r.status_code == 201, r.text
+        sid, part = r.json()["id"], {"Authorization": f"Bearer {r.json()['participant_token']}"}
+        live = app.state.registry.get(sid).live
+        deadline = time.monotonic() + 10
+        while "red_can" not in live.body_positions():
+            assert time.monotonic() < deadline, "the session did not start"
+            time.sleep(0.05)
+        can = np.array(live.body_positions()["red_can"])
+        grab = {"kind": "grab", "body": "red_can", "point": can.tolist(), "target": can.tolist()}
+        assert c.post(f"/api/sessions/{sid}/inputs", json=grab, headers=part).status_code == 202
+        for i in range(1, 20):
+            target = (can + [-0.01 * i, 0.0, 0.005 * i]).tolist()
+            c.post(f"/api/sessions/{sid}/inputs", json={"kind": "drag", "target": target}, headers=part)
+            time.sleep(0.03)
+        c.post(f"/api/sessions/{sid}/inputs", json={"kind": "release"}, headers=part)
+        c.post(f"/api/sessions/{sid}/inputs", json={"kind": "show_card", "card": "white"}, headers=part)
+        deadline = time.monotonic() + 120
+        study = {}
+        while study.get("db_status") != "completed":
+            assert time.monotonic() < deadline, study
+            time.sleep(0.2)
+            study = c.get(f"/api/sessions/{sid}", headers=exp).json()["status"]["study"]
+        c.post(f"/api/sessions/{sid}/stop", headers=exp)
+    report = resimulate(study["mcap"], tmp_path / "again.mcap")
+    assert report.inputs_replayed >= 21 and report.joint_samples > 100
+    assert report.identical and report.max_joint_divergence == 0.0, report.to_dict()
