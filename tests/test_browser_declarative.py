@@ -12,15 +12,14 @@ the trial ended on the learner's own outcome with the person in its view.
 
 from __future__ import annotations
 
-import socket
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 import httpx
 import numpy as np
 import pytest
+from browser_support import BROWSER_MARKS, launch_browser, project, serve_studio, wait_for
 
 PROTOCOLS = Path(__file__).resolve().parent / "protocols"
 SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshots" / "live_declarative.png"
@@ -30,88 +29,21 @@ SEED = 2  # with it the fresh learner's first actions are SEARCH-TRACK, then REA
 # until the person acts: simulated time, seeded learner)
 DRAG_M = 0.66  # [m] along the screen's horizontal, towards the robot: x falls by ~0.42 m, y by ~0.51 m
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 VIEWPORT = {"width": 1000, "height": 650}
 TIPS = tuple(f"{side}_hand_f{i}_tip" for side in ("left", "right") for i in (1, 2, 3))  # the fingertips
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not CHROMIUM.exists(), reason="!!! /usr/bin/chromium MISSING: BROWSER TESTS NOT RUN"),
-]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def project(point, camera, width: float, height: float) -> tuple[float, float]:
-    """Pixel of a world point through viser's initial camera (pinhole; fov vertical, in radians)."""
-    eye, target, up = (np.asarray(v, dtype=float) for v in (camera.position, camera.look_at, camera.up))
-    forward = (target - eye) / np.linalg.norm(target - eye)
-    right = np.cross(forward, up)
-    right /= np.linalg.norm(right)
-    true_up = np.cross(right, forward)
-    rel = np.asarray(point, dtype=float) - eye
-    x, y, z = rel @ right, rel @ true_up, rel @ forward
-    focal = (height / 2) / np.tan(camera.fov / 2)
-    return width / 2 + focal * x / z, height / 2 - focal * y / z
-
-
-def wait_for(predicate, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
+pytestmark = BROWSER_MARKS
 
 
 @pytest.fixture(scope="module")
 def studio():
-    import uvicorn
-
-    from server.app import create_app
-    from server.serve import uvicorn_config
-    from server.settings import Settings
-
-    settings = Settings(
-        experimenter_token=TOKEN,
-        data_dir=tempfile.mkdtemp(),
-        protocol_dir=PROTOCOLS,
-        port=free_port(),
-        viser_port_start=8740,
-    )
-    app = create_app(settings)
-    server = uvicorn.Server(uvicorn_config(app, settings, log_level="warning"))
-    thread = threading.Thread(target=server.run, name="uvicorn-declarative", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{settings.port}", app
-    finally:
-        server.should_exit = True
-        thread.join(20)
-        assert not thread.is_alive(), "uvicorn did not stop"
+    with serve_studio(
+        experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), protocol_dir=PROTOCOLS, viser_port_start=8740
+    ) as served:
+        yield served
 
 
 def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(studio):
-    from playwright.sync_api import sync_playwright
-
     from sim.reach import reach_limit
     from studies.recording.reader import SessionReader
     from studies.storage import open_database
@@ -123,8 +55,7 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
     created = r.json()
     sid = created["id"]
     live = app.state.registry.get(sid).live
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+    with launch_browser() as browser:
         page = browser.new_page(viewport=VIEWPORT)
         try:
             assert page.goto(created["participant_url"]).status == 200
@@ -182,7 +113,6 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
             wait_for(trial_over, 30, "the stage-3 trial to end")
         finally:
             page.close()
-            browser.close()
     study = live.status()["study"]
     httpx.post(f"{base}/api/sessions/{sid}/stop", headers=EXP, timeout=30)
     assert brought[0] < reach - 0.05 and 0.0 < brought[1] < 0.45, brought  # within reach, still on its left

@@ -8,87 +8,34 @@ only two tests and one page load each.
 
 from __future__ import annotations
 
-import socket
 import tempfile
-import threading
 import time
-import warnings
 from pathlib import Path
 
 import httpx
 import numpy as np
 import pytest
+from browser_support import BROWSER_MARKS, launch_browser, project, serve_studio, wait_for
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshots" / "live_katana.png"
 VIEWPORT = {"width": 1000, "height": 650}
 TOKEN = "experimenter-token-for-the-browser-tests"
 EXP = {"Authorization": f"Bearer {TOKEN}"}
 
-if not CHROMIUM.exists():
-    warnings.warn(
-        "BROWSER TESTS NOT RUN: /usr/bin/chromium is missing (`make setup` installs Debian's chromium)",
-        stacklevel=1,
-    )
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(
-        not CHROMIUM.exists(), reason="!!! /usr/bin/chromium MISSING: BROWSER TESTS NOT RUN (make setup installs it)"
-    ),
-]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+pytestmark = BROWSER_MARKS
 
 
 @pytest.fixture(scope="module")
 def studio():
     """(base URL, app) of a real uvicorn serving the studio; stopped when the module ends."""
-    import uvicorn
-
-    from server.app import create_app
-    from server.serve import uvicorn_config
-    from server.settings import Settings
-
-    settings = Settings(experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), port=free_port(), viser_port_start=8720)
-    app = create_app(settings)
-    server = uvicorn.Server(uvicorn_config(app, settings, log_level="warning"))
-    thread = threading.Thread(target=server.run, name="uvicorn-test", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{settings.port}", app
-    finally:
-        server.should_exit = True
-        thread.join(20)
-        assert not thread.is_alive(), "uvicorn did not stop"
+    with serve_studio(experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), viser_port_start=8720) as served:
+        yield served
 
 
 @pytest.fixture(scope="module")
 def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            yield b
-        finally:
-            b.close()
+    with launch_browser() as b:
+        yield b
 
 
 def new_session(base: str) -> dict:
@@ -103,31 +50,8 @@ def joints(base: str, sid: str) -> np.ndarray:
     return np.array(httpx.get(f"{base}/api/sessions/{sid}", headers=EXP).json()["status"]["joint_pos"]["arm"])
 
 
-def project(point, camera, width: float, height: float) -> tuple[float, float]:
-    """Pixel of a world point through viser's initial camera (pinhole; fov vertical, in radians)."""
-    eye, target, up = (np.asarray(v, dtype=float) for v in (camera.position, camera.look_at, camera.up))
-    forward = (target - eye) / np.linalg.norm(target - eye)
-    right = np.cross(forward, up)
-    right /= np.linalg.norm(right)
-    true_up = np.cross(right, forward)
-    rel = np.asarray(point, dtype=float) - eye
-    x, y, z = rel @ right, rel @ true_up, rel @ forward
-    focal = (height / 2) / np.tan(camera.fov / 2)
-    return width / 2 + focal * x / z, height / 2 - focal * y / z
-
-
 def white_fraction(img: np.ndarray) -> float:
     return float((img.min(axis=2) > 200).mean())
-
-
-def wait_for(predicate, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def test_participant_sees_the_katana_drags_its_wrist_and_shows_the_card(studio, browser):

@@ -10,14 +10,13 @@ a one-episode protocol with the pick_and_place learner, written for this test. O
 from __future__ import annotations
 
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 import httpx
 import numpy as np
 import pytest
-from test_browser_live import CHROMIUM, CHROMIUM_ARGS, free_port, project, wait_for
+from browser_support import BROWSER_MARKS, launch_browser, project, serve_studio, wait_for
 
 from server.viewer import CameraView
 
@@ -76,42 +75,19 @@ y = 0.0
 
 FRONT = CameraView(position=(1.05, 0.3, 1.45), look_at=(0.25, 0.3, 0.98), fov=0.9)  # across the table
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not CHROMIUM.exists(), reason="!!! /usr/bin/chromium MISSING: BROWSER TESTS NOT RUN"),
-]
+pytestmark = BROWSER_MARKS
 
 
 @pytest.fixture(scope="module")
 def studio():
     """(base URL, app) of a real uvicorn serving the studio with the test's protocol; stopped at the end."""
-    import uvicorn
-
-    from server.app import create_app
-    from server.serve import uvicorn_config
-    from server.settings import Settings
-
     data = Path(tempfile.mkdtemp())
     (data / "protocols").mkdir()
     (data / "protocols" / "pick_and_place_live.toml").write_text(PROTOCOL)
-    settings = Settings(
-        experimenter_token=TOKEN, data_dir=data, protocol_dir=data / "protocols", port=free_port(),
-        viser_port_start=8790,
-    )  # fmt: skip
-    app = create_app(settings)
-    server = uvicorn.Server(uvicorn_config(app, settings, log_level="warning"))
-    thread = threading.Thread(target=server.run, name="uvicorn-pick-and-place", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{settings.port}", app
-    finally:
-        server.should_exit = True
-        thread.join(20)
-        assert not thread.is_alive(), "uvicorn did not stop"
+    with serve_studio(
+        experimenter_token=TOKEN, data_dir=data, protocol_dir=data / "protocols", viser_port_start=8790
+    ) as served:
+        yield served
 
 
 def drag(page, start, goals, steps: int = 30, pause: float = 0.04) -> None:
@@ -128,8 +104,6 @@ def drag(page, start, goals, steps: int = 30, pause: float = 0.04) -> None:
 
 
 def test_a_participant_demonstrates_one_drop_and_the_learner_maps_it_and_sees_the_reward(studio):
-    from playwright.sync_api import sync_playwright
-
     from studies.recording.reader import SessionReader
 
     base, app = studio
@@ -139,8 +113,7 @@ def test_a_participant_demonstrates_one_drop_and_the_learner_maps_it_and_sees_th
     sid = created["id"]
     live = app.state.registry.get(sid).live
     learner = wait_for(lambda: live._session is not None and live._session.learner, 20, "the study session")
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+    with launch_browser() as browser:
         page = browser.new_page(viewport=VIEWPORT)
         try:
             assert page.goto(created["participant_url"]).status == 200
@@ -187,7 +160,6 @@ def test_a_participant_demonstrates_one_drop_and_the_learner_maps_it_and_sees_th
             assert live.status()["inputs"]["rejected"] == 0
         finally:
             page.close()
-            browser.close()
             stop = httpx.post(f"{base}/api/sessions/{sid}/stop", headers=EXP, timeout=30)
     study = stop.json()["status"]["study"]
     with SessionReader(study["mcap"]) as rec:

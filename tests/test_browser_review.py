@@ -7,88 +7,29 @@ folder with one `dyad run demo` session. One page load: SwiftShader shares the t
 
 from __future__ import annotations
 
-import socket
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from browser_support import BROWSER_MARKS, launch_browser, project, serve_studio, wait_for
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 SHOTS = Path(__file__).resolve().parent.parent / "docs" / "screenshots"
 VIEWPORT = {"width": 1100, "height": 700}
 TOKEN = "experimenter-token-for-the-review-browser-test"
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not CHROMIUM.exists(), reason="!!! /usr/bin/chromium MISSING: BROWSER TESTS NOT RUN"),
-]
+pytestmark = BROWSER_MARKS
 
 
 @pytest.fixture(scope="module")
 def studio():
-    import uvicorn
-
-    from server.app import create_app
-    from server.serve import uvicorn_config
-    from server.settings import Settings
     from studies.runner import run_protocol
 
     data = Path(tempfile.mkdtemp())
     run_protocol("demo", 0, data, participants=1, progress=False)  # session 1 of data/dyad.db
-    settings = Settings(experimenter_token=TOKEN, data_dir=data, port=free_port(), viser_port_start=8760)
-    app = create_app(settings)
-    server = uvicorn.Server(uvicorn_config(app, settings, log_level="warning"))
-    thread = threading.Thread(target=server.run, name="uvicorn-review-test", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{settings.port}", app
-    finally:
-        server.should_exit = True
-        thread.join(20)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for(predicate, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if value := predicate():
-            return value
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
-def project(point, camera, width: float, height: float) -> tuple[float, float]:
-    """Pixel of a world point through viser's initial camera (pinhole; fov vertical, in radians)."""
-    eye, target, up = (np.asarray(v, dtype=float) for v in (camera.position, camera.look_at, camera.up))
-    forward = (target - eye) / np.linalg.norm(target - eye)
-    right = np.cross(forward, up)
-    right /= np.linalg.norm(right)
-    true_up = np.cross(right, forward)
-    rel = np.asarray(point, dtype=float) - eye
-    x, y, z = rel @ right, rel @ true_up, rel @ forward
-    focal = (height / 2) / np.tan(camera.fov / 2)
-    return width / 2 + focal * x / z, height / 2 - focal * y / z
+    with serve_studio(experimenter_token=TOKEN, data_dir=data, viser_port_start=8760) as served:
+        yield served
 
 
 def _pixels(path: Path) -> np.ndarray:
@@ -98,13 +39,10 @@ def _pixels(path: Path) -> np.ndarray:
 
 
 def test_reviewer_scrubs_to_an_event_and_sees_the_scene_and_the_learner_change(studio):
-    from playwright.sync_api import sync_playwright
-
     base, app = studio
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+    with launch_browser() as browser:
+        page = browser.new_page(viewport=VIEWPORT)
         try:
-            page = browser.new_page(viewport=VIEWPORT)
             response = page.goto(f"{base}/review/1?token={TOKEN}")
             assert response.status == 200
             page.get_by_text("Next event").wait_for(timeout=30_000)
@@ -142,7 +80,7 @@ def test_reviewer_scrubs_to_an_event_and_sees_the_scene_and_the_learner_change(s
             time.sleep(1.5)
             page.screenshot(path=str(SHOTS / "review_event.png"))
         finally:
-            browser.close()
+            page.close()
 
     # The scene changed where the recording says a body moved (the can the person carried, the card).
     before, after = _pixels(SHOTS / "review_start.png"), _pixels(SHOTS / "review_event.png")

@@ -9,62 +9,32 @@ docs/screenshots/study_consent.png, study_completion.png and dashboard.png.
 from __future__ import annotations
 
 import tempfile
-import threading
-import time
 from pathlib import Path
 
 import httpx
 import pytest
+from browser_support import BROWSER_MARKS, launch_browser, serve_studio
 from study_path_helpers import EXP, PID, PROTOCOLS, TOKEN, wait_for
-from test_browser_live import CHROMIUM, CHROMIUM_ARGS, free_port
 
 SHOTS = Path(__file__).resolve().parent.parent / "docs" / "screenshots"
 VIEWPORT = {"width": 1000, "height": 650}
 STUDY = "study_path"
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not CHROMIUM.exists(), reason="!!! /usr/bin/chromium MISSING: BROWSER TESTS NOT RUN"),
-]
+pytestmark = BROWSER_MARKS
 
 
 @pytest.fixture(scope="module")
 def studio():
-    import uvicorn
-
-    from server.app import create_app
-    from server.serve import uvicorn_config
-    from server.settings import Settings
-
-    settings = Settings(
-        experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), port=free_port(), viser_port_start=8950,
-        protocol_dir=PROTOCOLS,
-    )  # fmt: skip
-    app = create_app(settings)
-    server = uvicorn.Server(uvicorn_config(app, settings, log_level="warning"))
-    thread = threading.Thread(target=server.run, name="uvicorn-study-test", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{settings.port}", app
-    finally:
-        server.should_exit = True
-        thread.join(20)
+    with serve_studio(
+        experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), viser_port_start=8950, protocol_dir=PROTOCOLS
+    ) as served:
+        yield served
 
 
 @pytest.fixture(scope="module")
 def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            yield b
-        finally:
-            b.close()
+    with launch_browser() as b:
+        yield b
 
 
 def status(base: str, sid: str) -> dict:

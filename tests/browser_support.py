@@ -1,0 +1,113 @@
+"""What the browser tests share: Debian's Chromium, a real uvicorn serving the studio on a free port in a
+background thread, a Playwright browser, waiting, and projecting world points to the viewer's pixels.
+
+SwiftShader renders WebGL on the same two cores as the server, so each test file keeps to a page load or
+two; `BROWSER_MARKS` marks a module `browser` and skips it, loudly, where Chromium is missing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import threading
+import time
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+SCREENSHOTS = Path(__file__).resolve().parent.parent / "docs" / "screenshots"
+
+if not CHROMIUM.exists():
+    warnings.warn(
+        "BROWSER TESTS NOT RUN: /usr/bin/chromium is missing (`make setup` installs Debian's chromium)",
+        stacklevel=1,
+    )
+BROWSER_MARKS = [
+    pytest.mark.browser,
+    pytest.mark.skipif(
+        not CHROMIUM.exists(), reason="!!! /usr/bin/chromium MISSING: BROWSER TESTS NOT RUN (make setup installs it)"
+    ),
+]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(predicate, timeout: float, what: str, every: float = 0.05):
+    """The first truthy value of `predicate()` within `timeout` seconds; an AssertionError naming `what`."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(every)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def project(point, camera, width: float, height: float) -> tuple[float, float]:
+    """Pixel of a world point through viser's initial camera (pinhole; fov vertical, in radians)."""
+    eye, target, up = (np.asarray(v, dtype=float) for v in (camera.position, camera.look_at, camera.up))
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, forward)
+    rel = np.asarray(point, dtype=float) - eye
+    x, y, z = rel @ right, rel @ true_up, rel @ forward
+    focal = (height / 2) / np.tan(camera.fov / 2)
+    return width / 2 + focal * x / z, height / 2 - focal * y / z
+
+
+@contextlib.contextmanager
+def serve_studio(**settings_options) -> Iterator[tuple[str, object]]:
+    """(base URL, app) of a real uvicorn serving `create_app(Settings(port=<free>, **settings_options))`;
+    stopped, and checked stopped, on exit."""
+    import uvicorn
+
+    from server.app import create_app
+    from server.serve import uvicorn_config
+    from server.settings import Settings
+
+    settings = Settings(port=free_port(), **settings_options)
+    app = create_app(settings)
+    server = uvicorn.Server(uvicorn_config(app, settings, log_level="warning"))
+    thread = threading.Thread(target=server.run, name="uvicorn-browser-test", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
+        time.sleep(0.05)
+    try:
+        yield f"http://127.0.0.1:{settings.port}", app
+    finally:
+        server.should_exit = True
+        thread.join(20)
+        assert not thread.is_alive(), "uvicorn did not stop"
+
+
+@contextlib.contextmanager
+def launch_browser():
+    """A headless Chromium through Playwright, closed on exit."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            yield b
+        finally:
+            b.close()
