@@ -38,19 +38,19 @@ The hash is a sha256 over `Protocol.to_dict()` dumped as sorted JSON: whitespace
 from __future__ import annotations
 
 import copy
-import datetime as dt
 import hashlib
 import json
 import math
 import re
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 from studies.errors import ProtocolError
+from studies.protocol_table import REQUIRED, Table
 from studies.protocol_world import WORLD_KEYS, WorldSpec, parse_world
 
 FORMAT_VERSIONS = (1, 2)  # 2 adds the optional [world] section
@@ -275,97 +275,8 @@ def load_named(name: str, directory: str | Path | None = None) -> Protocol:
 
 # --- validation -------------------------------------------------------------------------------------
 
-_REQUIRED: Any = object()
-_TYPE_NAMES = {bool: "boolean", int: "integer", float: "float", str: "string", dict: "table", list: "array"}
-_FREE_ALLOWED = "strings, numbers, booleans, arrays and tables (no dates or times)"
-
-
-def _type_name(value: Any) -> str:
-    return _TYPE_NAMES.get(type(value), "date/time" if isinstance(value, dt.date | dt.time) else "value")
-
-
-class _Table:
-    """One TOML table under validation: knows its key path, rejects unknown keys, reads typed values."""
-
-    def __init__(self, file: str | Path, path: str, value: Any, keys: Iterable[str]) -> None:
-        self.file, self.path, self.keys = file, path, tuple(keys)
-        if not isinstance(value, dict):
-            self.fail("", f"expected a table, got {_type_name(value)}", "a table")
-        self.data: dict[str, Any] = value
-        for key in value:
-            if key not in self.keys:
-                self.fail(key, "unknown key", sorted(self.keys))
-
-    def key(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path and key else (self.path or key or "<root>")
-
-    def fail(self, key: str, problem: str, allowed: str | Iterable[str]) -> NoReturn:
-        raise ProtocolError(self.file, self.key(key), problem, allowed)
-
-    def _get(self, key: str, types: tuple[type, ...], allowed: str, default: Any) -> Any:
-        if key not in self.data:
-            if default is _REQUIRED:
-                self.fail(key, "missing required key", allowed)
-            return default
-        value = self.data[key]
-        if isinstance(value, bool) and bool not in types or not isinstance(value, types):
-            self.fail(key, f"expected {allowed}, got {_type_name(value)} {value!r}", allowed)
-        return value
-
-    def string(self, key: str, default: Any = _REQUIRED, choices: Iterable[str] | None = None) -> str:
-        value = self._get(key, (str,), "a string", default)
-        if choices is not None and value not in choices:
-            self.fail(key, f"unknown value {value!r}", list(choices))
-        return value
-
-    def name(self, key: str) -> str:
-        value = self.string(key)
-        if not value.strip():
-            self.fail(key, "must not be empty", "a non-empty string")
-        return value
-
-    def integer(self, key: str, minimum: int, default: Any = _REQUIRED) -> int:
-        value = self._get(key, (int,), f"an integer >= {minimum}", default)
-        if value < minimum:
-            self.fail(key, f"must be >= {minimum}, got {value}", f"an integer >= {minimum}")
-        return value
-
-    def number(self, key: str, default: Any = _REQUIRED, positive: bool = False) -> float:
-        allowed = "a finite number > 0" if positive else "a finite number"
-        value = float(self._get(key, (int, float), allowed, default))
-        if not math.isfinite(value) or (positive and value <= 0):
-            self.fail(key, f"got {value}, expected {allowed}", allowed)
-        return value
-
-    def boolean(self, key: str, default: Any = _REQUIRED) -> bool:
-        return self._get(key, (bool,), "true or false", default)
-
-    def table(self, key: str, keys: Iterable[str], default: Any = _REQUIRED) -> _Table:
-        return _Table(self.file, self.key(key), self._get(key, (dict,), "a table", default), keys)
-
-    def tables(self, key: str, keys: Iterable[str], default: Any = _REQUIRED) -> list[_Table]:
-        """An array of tables; a single table is accepted as an array of one."""
-        value = self._get(key, (list, dict), "an array of tables", default)
-        if isinstance(value, dict):
-            return [_Table(self.file, self.key(key), value, keys)]
-        return [_Table(self.file, f"{self.key(key)}[{i}]", v, keys) for i, v in enumerate(value)]
-
-    def free(self, key: str) -> dict[str, Any]:
-        value = self._get(key, (dict,), "a table", {})
-        _check_free(self, key, value)
-        return value
-
-
-def _check_free(table: _Table, key: str, value: Any) -> None:
-    if isinstance(value, dt.date | dt.time):
-        table.fail(key, "dates and times are not allowed here", _FREE_ALLOWED)
-    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
-    for k, v in items:
-        _check_free(table, f"{key}.{k}" if isinstance(k, str) else f"{key}[{k}]", v)
-
-
-def _axis(t: _Table, key: str, distribution: str, required: bool) -> tuple[float, float]:
-    default = _REQUIRED if required else (0.0 if distribution == "fixed" else [0.0, 0.0])
+def _axis(t: Table, key: str, distribution: str, required: bool) -> tuple[float, float]:
+    default = REQUIRED if required else (0.0 if distribution == "fixed" else [0.0, 0.0])
     if distribution == "fixed":
         v = t.number(key, default)
         return (v, v)
@@ -379,17 +290,17 @@ def _axis(t: _Table, key: str, distribution: str, required: bool) -> tuple[float
     return (low, high)
 
 
-def _component(t: _Table, distribution: str, weight: float = 1.0) -> PlacementComponent:
+def _component(t: Table, distribution: str, weight: float = 1.0) -> PlacementComponent:
     x, y = _axis(t, "x", distribution, True), _axis(t, "y", distribution, True)
     return PlacementComponent(distribution, x, y, _axis(t, "yaw", distribution, False), weight)
 
 
-def _placement(t: _Table) -> Placement:
+def _placement(t: Table) -> Placement:
     obj, distribution = t.name("object"), t.string("distribution", choices=DISTRIBUTIONS)
     if distribution != "mixture":
-        _Table(t.file, t.path, t.data, ("object", "distribution", "x", "y", "yaw"))
+        Table(t.file, t.path, t.data, ("object", "distribution", "x", "y", "yaw"))
         return Placement(obj, distribution, (_component(t, distribution),))
-    _Table(t.file, t.path, t.data, ("object", "distribution", "components"))
+    Table(t.file, t.path, t.data, ("object", "distribution", "components"))
     comps = []
     for c in t.tables("components", ("weight", "distribution", "x", "y", "yaw")):
         kind = c.string("distribution", choices=("uniform", "fixed"))
@@ -399,7 +310,7 @@ def _placement(t: _Table) -> Placement:
     return Placement(obj, distribution, tuple(comps))
 
 
-def _phase(t: _Table) -> Phase:
+def _phase(t: Table) -> Phase:
     placements = tuple(
         _placement(p) for p in t.tables("placement", ("object", "distribution", "x", "y", "yaw", "components"), [])
     )
@@ -419,11 +330,11 @@ def _phase(t: _Table) -> Phase:
     )
 
 
-def _review_codes(t: _Table) -> tuple[str, ...]:
+def _review_codes(t: Table) -> tuple[str, ...]:
     return _unique(t, "codes", t._get("codes", (list,), "an array of strings", []))
 
 
-def _unique(t: _Table, key: str, values: list[Any]) -> tuple[str, ...]:
+def _unique(t: Table, key: str, values: list[Any]) -> tuple[str, ...]:
     for i, v in enumerate(values):
         if not isinstance(v, str) or not v.strip():
             t.fail(f"{key}[{i}]", f"expected a non-empty string, got {v!r}", "non-empty strings")
@@ -432,7 +343,7 @@ def _unique(t: _Table, key: str, values: list[Any]) -> tuple[str, ...]:
     return tuple(values)
 
 
-def _participants(t: _Table) -> ParticipantPlan:
+def _participants(t: Table) -> ParticipantPlan:
     kind = t.string("kind", choices=PARTICIPANT_KINDS)
     training, test = t.integer("training", 0), t.integer("test", 0)
     if training + test < 1:
@@ -469,11 +380,11 @@ _PLAN_KEYS = ("kind", "training", "test", "groups", "counterbalance", "counterba
 def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Protocol:
     """Validate parsed TOML (or `Protocol.to_dict()` output) into a `Protocol`; `file` is for messages."""
     data = dict(data)
-    root = _Table(file, "", {k: v for k, v in data.items() if k == "format_version"}, _ROOT_KEYS)
+    root = Table(file, "", {k: v for k, v in data.items() if k == "format_version"}, _ROOT_KEYS)
     fmt = root.integer("format_version", 1)
     if fmt not in FORMAT_VERSIONS:
         root.fail("format_version", f"unsupported format version {fmt}", [str(v) for v in FORMAT_VERSIONS])
-    root = _Table(file, "", data, _ROOT_KEYS)
+    root = Table(file, "", data, _ROOT_KEYS)
     name = root.string("name")
     if not NAME_PATTERN.fullmatch(name):
         root.fail("name", f"invalid name {name!r}", "lower-case letters, digits, '_' and '-'")

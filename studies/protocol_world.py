@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from studies.protocol import _Table
+    from studies.protocol_table import Table
 
 WORLD_KEYS = ("camera", "image_hz")
 CAMERA_KEYS = ("width", "height")
@@ -53,7 +53,7 @@ class WorldSpec:
         return out
 
 
-def _bounded_int(t: _Table, key: str, bounds: tuple[int, int]) -> int:
+def _bounded_int(t: Table, key: str, bounds: tuple[int, int]) -> int:
     low, high = bounds
     allowed = f"an integer in [{low}, {high}]"
     value = t._get(key, (int,), allowed, None)
@@ -64,8 +64,8 @@ def _bounded_int(t: _Table, key: str, bounds: tuple[int, int]) -> int:
     return value
 
 
-def parse_world(t: _Table, format_version: int) -> WorldSpec:
-    """Validate a `[world]` table (its `_Table` already rejects unknown keys) into a WorldSpec."""
+def parse_world(t: Table, format_version: int) -> WorldSpec:
+    """Validate a `[world]` table (its `Table` already rejects unknown keys) into a WorldSpec."""
     if format_version < WORLD_SINCE:
         t.fail("", f"a [world] section needs format_version = {WORLD_SINCE}", f"format_version = {WORLD_SINCE}")
     width = height = None
