@@ -159,12 +159,10 @@ def main(argv: list[str] | None = None) -> int:
     results, and draw the figures: python -m studies.results_declarative --seeds 1 2 3 4 --out runs/declarative"""
     import argparse
     import json
-    import subprocess
-    import sys
-    import time
     from pathlib import Path
 
     from studies.plots_declarative import main as plots
+    from studies.seed_runs import run_seeds
 
     parser = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
@@ -176,19 +174,8 @@ def main(argv: list[str] | None = None) -> int:
     dirs = {s: args.out / f"seed{s}" for s in args.seeds}
     walls: dict[int, float] = {}
     if not args.no_run:
-        pending, running = list(args.seeds), {}
-        while pending or running:
-            while pending and len(running) < args.jobs:
-                s = pending.pop(0)
-                cmd = [sys.executable, "-m", "server.cli", "run", "declarative", "--seed", str(s)]
-                running[s] = (subprocess.Popen([*cmd, "--out", str(dirs[s]), "--quiet"]), time.monotonic())
-            for s, (proc, t0) in list(running.items()):
-                if proc.poll() is not None:
-                    walls[s] = time.monotonic() - t0
-                    del running[s]
-                    if proc.returncode:
-                        print(f"seed {s}: dyad run failed ({proc.returncode})", file=sys.stderr)
-            time.sleep(1.0)
+        by_dir = run_seeds((("declarative", s, d) for s, d in dirs.items()), args.jobs)
+        walls = {s: by_dir[d] for s, d in dirs.items() if d in by_dir}
     ok = True
     for s, d in dirs.items():
         summary = json.loads((d / "summary.json").read_text())

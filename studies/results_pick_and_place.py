@@ -136,11 +136,10 @@ def main(argv: list[str] | None = None) -> int:
     results against the issue's targets and draw the figures."""
     import argparse
     import json
-    import subprocess
-    import sys
     from pathlib import Path
 
     from studies.plots_pick_and_place import main as plots
+    from studies.seed_runs import run_seeds
 
     parser = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
@@ -151,13 +150,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     dirs = [args.out / f"seed{s}" for s in args.seeds]
     if not args.no_run:
-        cmd = [sys.executable, "-m", "server.cli", "run", "pick_and_place", "--quiet"]
-        for k in range(0, len(dirs), args.jobs):
-            procs = [subprocess.Popen([*cmd, "--seed", str(s), "--out", str(d)])
-                     for s, d in zip(args.seeds[k : k + args.jobs], dirs[k : k + args.jobs], strict=True)]  # fmt: skip
-            if any(p.wait() for p in procs):
-                print("a dyad run failed", file=sys.stderr)
-                return 1
+        walls = run_seeds((("pick_and_place", s, d) for s, d in zip(args.seeds, dirs, strict=True)), args.jobs)
+        if len(walls) < len(dirs):
+            return 1
     ok = True
     for s, d in zip(args.seeds, dirs, strict=True):
         r = json.loads((d / "summary.json").read_text())
