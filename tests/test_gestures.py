@@ -77,7 +77,7 @@ def _short_gaze(tmp_path: Path) -> Path:
     text = re.sub(r"x = \[0.85, 1.4\]\ny = \[(-?0.15), (-?0.15)\]", r"x = [1.35, 1.35]\ny = [\1, \2]", text, count=1)
     text = re.sub(r"x = \[0.85, 1.4\]\ny = \[(-?0.15), (-?0.15)\]", r"x = [0.95, 0.95]\ny = [\1, \2]", text, count=1)
     text = text.replace("x = [0.85, 1.4]\ny = [-0.45, -0.45]", "x = [1.35, 1.35]\ny = [-0.45, -0.45]")
-    text = text.replace("max_actions = 7\n", "max_actions = 7\nmin_per_class = 2\n")
+    text = text.replace("max_actions = 10\n", "max_actions = 10\nmin_per_class = 2\n")
     text = re.sub(r"pans = \[[^\]]*\]\ntilts = \[[^\]]*\]", "pans = [-0.4, 0.0, 0.4]\ntilts = [0.15, 0.45, 0.75]", text)
     path = tmp_path / "gaze.toml"  # the protocol's name is its file's stem: the gaze key results apply
     path.write_text(text)
