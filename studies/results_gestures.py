@@ -168,12 +168,10 @@ def main(argv: list[str] | None = None) -> int:
     figures: python -m studies.results_gestures --seeds 0 1 2 --out runs/gestures"""
     import argparse
     import json
-    import subprocess
-    import sys
-    import time
     from pathlib import Path
 
     from studies.plots_gestures import main as plots
+    from studies.seed_runs import run_seeds
 
     parser = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -183,21 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-run", action="store_true", help="only check and plot runs already there")
     args = parser.parse_args(argv)
     runs = [(p, s, args.out / f"{p}_s{s}") for s in args.seeds for p in ("gaze", "pointing")]
-    walls: dict[Path, float] = {}
-    if not args.no_run:
-        pending, running = list(runs), {}
-        while pending or running:
-            while pending and len(running) < args.jobs:
-                p, s, d = pending.pop(0)
-                cmd = [sys.executable, "-m", "server.cli", "run", p, "--seed", str(s), "--out", str(d), "--quiet"]
-                running[d] = (subprocess.Popen(cmd), time.monotonic())
-            for d, (proc, t0) in list(running.items()):
-                if proc.poll() is not None:
-                    walls[d] = time.monotonic() - t0
-                    del running[d]
-                    if proc.returncode:
-                        print(f"{d}: dyad run failed ({proc.returncode})", file=sys.stderr)
-            time.sleep(1.0)
+    walls = {} if args.no_run else run_seeds(runs, args.jobs)
     ok = True
     for s in args.seeds:
         g, p = (json.loads((args.out / f"{k}_s{s}" / "summary.json").read_text()) for k in ("gaze", "pointing"))

@@ -10,110 +10,44 @@ page load. What is asserted comes from the world, the session's database rows an
 
 from __future__ import annotations
 
-import socket
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 import httpx
 import numpy as np
 import pytest
+from browser_support import BROWSER_MARKS, SCREENSHOTS, launch_browser, project, serve_studio, wait_for
 
 PROTOCOLS = Path(__file__).resolve().parent / "protocols"
-SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshots" / "live_pointing.png"
+SCREENSHOT = SCREENSHOTS / "live_pointing.png"
 TOKEN = "experimenter-token-for-the-gestures-browser-test"
 EXP = {"Authorization": f"Bearer {TOKEN}"}
 SEED = 0
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 VIEWPORT = {"width": 1000, "height": 650}
 OBJECTS = ("red_block", "blue_cylinder", "yellow_ball", "green_box")
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not CHROMIUM.exists(), reason="!!! /usr/bin/chromium MISSING: BROWSER TESTS NOT RUN"),
-]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def camera_axes(camera):
-    eye, target, up = (np.asarray(v, dtype=float) for v in (camera.position, camera.look_at, camera.up))
-    forward = (target - eye) / np.linalg.norm(target - eye)
-    right = np.cross(forward, up)
-    right /= np.linalg.norm(right)
-    return eye, forward, right, np.cross(right, forward)
-
-
-def project(point, camera, width: float, height: float) -> tuple[float, float]:
-    """Pixel of a world point through viser's initial camera (pinhole; fov vertical, in radians)."""
-    eye, forward, right, true_up = camera_axes(camera)
-    rel = np.asarray(point, dtype=float) - eye
-    x, y, z = rel @ right, rel @ true_up, rel @ forward
-    focal = (height / 2) / np.tan(camera.fov / 2)
-    return width / 2 + focal * x / z, height / 2 - focal * y / z
+pytestmark = BROWSER_MARKS
 
 
 def on_drag_plane(grab, goal_xy, camera) -> np.ndarray:
     """The point of viser's camera-facing drag plane through `grab` that lies over `goal_xy` (x, y) [m]."""
-    _, _, right, true_up = camera_axes(camera)
+    eye, target, up = (np.asarray(v, dtype=float) for v in (camera.position, camera.look_at, camera.up))
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, forward)
     A = np.column_stack((right, true_up))[:2]
     a, b = np.linalg.solve(A, np.asarray(goal_xy, float) - np.asarray(grab, float)[:2])
     return np.asarray(grab, float) + a * right + b * true_up
 
 
-def wait_for(predicate, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
 @pytest.fixture(scope="module")
 def studio():
-    import uvicorn
-
-    from server.app import create_app
-    from server.serve import uvicorn_config
-    from server.settings import Settings
-
-    settings = Settings(
-        experimenter_token=TOKEN,
-        data_dir=tempfile.mkdtemp(),
-        protocol_dir=PROTOCOLS,
-        port=free_port(),
-        viser_port_start=8760,
-    )
-    app = create_app(settings)
-    server = uvicorn.Server(uvicorn_config(app, settings, log_level="warning"))
-    thread = threading.Thread(target=server.run, name="uvicorn-gestures", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{settings.port}", app
-    finally:
-        server.should_exit = True
-        thread.join(20)
-        assert not thread.is_alive(), "uvicorn did not stop"
+    with serve_studio(
+        experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), protocol_dir=PROTOCOLS, viser_port_start=8760
+    ) as served:
+        yield served
 
 
 def _pointed_at(live) -> tuple[str, str] | None:
@@ -133,8 +67,6 @@ def _pointed_at(live) -> tuple[str, str] | None:
 
 
 def test_the_participant_answers_the_robots_pointing_by_dragging_the_object_into_reach(studio):
-    from playwright.sync_api import sync_playwright
-
     from sim.reach import reach_limit
     from studies.recording.reader import SessionReader
     from studies.storage import open_database
@@ -146,8 +78,7 @@ def test_the_participant_answers_the_robots_pointing_by_dragging_the_object_into
     created = r.json()
     sid = created["id"]
     live = app.state.registry.get(sid).live
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+    with launch_browser() as browser:
         page = browser.new_page(viewport=VIEWPORT)
         try:
             assert page.goto(created["participant_url"]).status == 200
@@ -193,7 +124,6 @@ def test_the_participant_answers_the_robots_pointing_by_dragging_the_object_into
             wait_for(lambda: len(live.status()["study"]["results"]) == 2, 30, "the round to end")
         finally:
             page.close()
-            browser.close()
     study = live.status()["study"]
     httpx.post(f"{base}/api/sessions/{sid}/stop", headers=EXP, timeout=30)
     assert brought[0] < reach - 0.05, brought  # within reach
