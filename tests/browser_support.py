@@ -111,3 +111,13 @@ def launch_browser():
             yield b
         finally:
             b.close()
+
+
+def open_viewer(page, url: str, live) -> None:
+    """Load a participant's viewer page and wait until its panel is up and its client reached the session;
+    close viser's "software WebGL" notice, which would cover the scene."""
+    assert page.goto(url).status == 200
+    page.get_by_text("Show white card").wait_for(timeout=30_000)
+    wait_for(lambda: live.status()["viewer_clients"] == 1, 10, "the relayed viewer client")
+    for close in page.locator("button.mantine-Notification-closeButton").all():
+        close.click()

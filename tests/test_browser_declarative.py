@@ -19,7 +19,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from browser_support import BROWSER_MARKS, launch_browser, project, serve_studio, wait_for
+from browser_support import BROWSER_MARKS, launch_browser, open_viewer, project, serve_studio, wait_for
 
 PROTOCOLS = Path(__file__).resolve().parent / "protocols"
 SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshots" / "live_declarative.png"
@@ -58,11 +58,7 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
     with launch_browser() as browser:
         page = browser.new_page(viewport=VIEWPORT)
         try:
-            assert page.goto(created["participant_url"]).status == 200
-            page.get_by_text("Show white card").wait_for(timeout=30_000)
-            wait_for(lambda: live.status()["viewer_clients"] == 1, 10, "the relayed viewer client")
-            for close in page.locator("button.mantine-Notification-closeButton").all():
-                close.click()  # the "software WebGL" notice would cover the scene
+            open_viewer(page, created["participant_url"], live)
             assert httpx.post(f"{base}/api/sessions/{sid}/start", headers=EXP, timeout=30).status_code == 200
 
             # The look at the empty table, then the trial: the robot finds the ball and starts to reach.

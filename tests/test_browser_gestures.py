@@ -17,7 +17,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from browser_support import BROWSER_MARKS, SCREENSHOTS, launch_browser, project, serve_studio, wait_for
+from browser_support import BROWSER_MARKS, SCREENSHOTS, launch_browser, open_viewer, project, serve_studio, wait_for
 
 PROTOCOLS = Path(__file__).resolve().parent / "protocols"
 SCREENSHOT = SCREENSHOTS / "live_pointing.png"
@@ -81,11 +81,7 @@ def test_the_participant_answers_the_robots_pointing_by_dragging_the_object_into
     with launch_browser() as browser:
         page = browser.new_page(viewport=VIEWPORT)
         try:
-            assert page.goto(created["participant_url"]).status == 200
-            page.get_by_text("Show white card").wait_for(timeout=30_000)
-            wait_for(lambda: live.status()["viewer_clients"] == 1, 10, "the relayed viewer client")
-            for close in page.locator("button.mantine-Notification-closeButton").all():
-                close.click()  # the "software WebGL" notice would cover the scene
+            open_viewer(page, created["participant_url"], live)
             assert httpx.post(f"{base}/api/sessions/{sid}/start", headers=EXP, timeout=30).status_code == 200
 
             # The look at the scene, then the round: the robot stretches an arm out towards the object it wants.

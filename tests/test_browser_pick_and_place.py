@@ -16,7 +16,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from browser_support import BROWSER_MARKS, launch_browser, project, serve_studio, wait_for
+from browser_support import BROWSER_MARKS, launch_browser, open_viewer, project, serve_studio, wait_for
 
 from server.viewer import CameraView
 
@@ -116,11 +116,7 @@ def test_a_participant_demonstrates_one_drop_and_the_learner_maps_it_and_sees_th
     with launch_browser() as browser:
         page = browser.new_page(viewport=VIEWPORT)
         try:
-            assert page.goto(created["participant_url"]).status == 200
-            page.get_by_text("Show white card").wait_for(timeout=30_000)
-            wait_for(lambda: live.status()["viewer_clients"] == 1, 10, "the relayed viewer client")
-            for close in page.locator("button.mantine-Notification-closeButton").all():
-                close.click()  # the "software WebGL" notice would cover the scene
+            open_viewer(page, created["participant_url"], live)
             wait_for(lambda: learner.map_.active_goal == "red", 10, "the robot to see the red can")
             time.sleep(1.0)
 

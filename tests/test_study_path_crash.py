@@ -12,8 +12,8 @@ import time
 
 import httpx
 import numpy as np
+from browser_support import free_port
 from study_path_helpers import EXP, PROTOCOLS, TOKEN, join_and_consent, play_round, studio, study_status, wait_for
-from test_browser_live import free_port
 
 from studies.checkpoint import Checkpoint
 from studies.recording.reader import SessionReader
