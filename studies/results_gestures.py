@@ -53,6 +53,32 @@ def episodes_to_policy(train: list[EpisodeResult], stage: str, pair: tuple[str, 
     return k + 1
 
 
+def person_side(protocol: Protocol, results: dict[str, list[EpisodeResult]], run: dict[str, Any], phase: str):
+    """The test rounds of `phase` seen from the people's side, a check on the robot's own verdict (its
+    object monitor): from each simulated person's log of the rounds they were at the table, the share in
+    which they chose the robot's object of interest, and how many rounds the robot counted a success
+    although the person had chosen another object or none. None without the people's logs."""
+    present = {ph.name: ph.person_present for ph in protocol.phases}
+    chose, false_successes = [], 0
+    for code, episodes in results.items():
+        log = getattr(run.get("participants", {}).get(code), "log", None)
+        at_table = [r for r in episodes if present.get(r.phase)]
+        if log is None or len(log) != len(at_table):
+            return None
+        for r, entry in zip(at_table, log, strict=True):
+            if r.phase != phase:
+                continue
+            right = entry.get("handed") is not None and entry.get("handed") == r.data.get("object_of_interest")
+            chose.append(right)
+            false_successes += int(bool(r.success) and not right)
+    if not chose:
+        return None
+    return {
+        "test_person_chose_target_rate": round(sum(chose) / len(chose), 6),
+        "test_successes_person_contradicts": false_successes,
+    }
+
+
 def _by_phase(results: dict[str, list[EpisodeResult]]) -> dict[str, list[tuple[str, EpisodeResult]]]:
     out: dict[str, list[tuple[str, EpisodeResult]]] = defaultdict(list)
     for code, eps in results.items():
@@ -120,6 +146,7 @@ def key_results(protocol: Protocol, results: dict[str, list[EpisodeResult]], run
                 "training_episodes_to_policy": episodes_to_policy(gaze_train, "gaze", GAZE),
             }
         )  # fmt: skip
+        out.update(person_side(protocol, results, run, "gaze_test") or {})
     elif protocol.name == "pointing":
         test = [r for _, r in phases.get("pointing_test", [])]
         wins = sum(bool(r.success) for r in test)
@@ -139,6 +166,7 @@ def key_results(protocol: Protocol, results: dict[str, list[EpisodeResult]], run
                 "learning_curve": {"training": _curve(phases.get("pointing_train", []), per_subject=False)},
             }
         )
+        out.update(person_side(protocol, results, run, "pointing_test") or {})
     return out
 
 

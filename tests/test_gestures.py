@@ -109,6 +109,11 @@ def test_the_gaze_study_runs_headless(tmp_path):
     assert set(summary["greedy_policy"]) <= {"ST(human)", "ST(obj)"}
     lo, hi = summary["test_success_ci95"]
     assert 0 <= lo <= summary["test_success_rate"] <= hi <= 1
+    # the people's own logs: the robot's successes are rounds in which the person chose its object
+    print("person chose the target", summary["test_person_chose_target_rate"], "contradicted",
+          summary["test_successes_person_contradicts"], "success", summary["test_success_rate"])  # fmt: skip
+    assert summary["test_person_chose_target_rate"] >= summary["test_success_rate"] - 1e-9
+    assert summary["test_successes_person_contradicts"] == 0
     import sqlite3
 
     db = sqlite3.connect(tmp_path / "run" / "dyad.db")
