@@ -254,3 +254,15 @@ def triangulate(origins, directions) -> np.ndarray:
         P = np.eye(3) - np.outer(d, d)
         A, b = A + P, b + P @ np.asarray(o, float)
     return np.linalg.solve(A, b)
+
+
+def triangulate_consistent(origins, directions, ray_gap: float, min_range: float = 0.2) -> np.ndarray | None:
+    """`triangulate`, or None when the rays saw two things: a ray passes farther than `ray_gap` [m] from
+    the point, or meets it behind or closer than `min_range` [m] to its camera."""
+    point = triangulate(origins, directions)
+    for o, d in zip(origins, directions, strict=True):
+        d = np.asarray(d, float) / np.linalg.norm(d)
+        along = float((point - o) @ d)
+        if along < min_range or np.linalg.norm(point - o - along * d) > ray_gap:
+            return None
+    return point

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis_images import PinholeCamera, camera_pose, downsample, find_segments, triangulate
+from learning.control_basis_images import PinholeCamera, camera_pose, downsample, find_segments, triangulate_consistent
 from learning.perception import Perception, PerceptionConfig
 
 # rgb / (r + g + b) of the dexter_gestures objects as the cameras see them under the scene's white light
@@ -95,13 +95,7 @@ class GesturePerception:
             R, p = camera_pose(self.kinematics, head, self.config.base.cameras[cam])
             origins.append(p)
             dirs.append(R @ np.array([xy[0], xy[1], 1.0]))
-        point = triangulate(origins, dirs)
-        for o, d in zip(origins, dirs, strict=True):
-            d = d / np.linalg.norm(d)
-            along = float((point - o) @ d)
-            if along < 0.2 or np.linalg.norm(point - o - along * d) > self.config.ray_gap:
-                return None
-        return point
+        return triangulate_consistent(origins, dirs, self.config.ray_gap)
 
     def _complete(self, head, areas: dict[str, float], p: np.ndarray) -> bool:
         """Every view shows at least `silhouette` of the largest area × depth² seen this episode."""

@@ -31,6 +31,7 @@ from learning.control_basis_images import (
     label_components,
     rotation_warp,
     triangulate,
+    triangulate_consistent,
 )
 
 __all__ = [
@@ -248,14 +249,7 @@ class Perception:
             R, p = camera_pose(self.kinematics, head, self.config.cameras[cam])
             origins.append(p)
             dirs.append(R @ np.array([x, y, 1.0]))
-        point = triangulate(origins, dirs)
-        # Rays that miss each other by more than `ray_gap`, or meet behind the cameras, saw two things.
-        for o, d in zip(origins, dirs, strict=True):
-            d = d / np.linalg.norm(d)
-            along = float((point - o) @ d)
-            if along < 0.2 or np.linalg.norm(point - o - along * d) > self.config.ray_gap:
-                return None
-        return point
+        return triangulate_consistent(origins, dirs, self.config.ray_gap)  # None: two things seen
 
     def _fuse(self, role: str, p: np.ndarray) -> None:
         """Average the triangulations of a still region (one pixel of disparity is centimetres of depth at
