@@ -99,13 +99,7 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
 
             # The trial ends (the learner's outcome: a grasp, or its action budget) and the session with it.
             # Meanwhile the robot's hand goes to where the ball now lies (it saw it there).
-            gap = []
-
-            def trial_over() -> bool:
-                pos = live.body_positions()
-                gap.append(min(np.linalg.norm(np.subtract(pos[h], pos["ball"])) for h in TIPS))
-                return len(live.status()["study"]["results"]) == 2
-
+            trial_over = lambda: len(live.status()["study"]["results"]) == 2  # noqa: E731
             wait_for(trial_over, 30, "the stage-3 trial to end")
         finally:
             page.close()
@@ -122,17 +116,28 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
         db.close()
     assert rows["background"].outcome == "background_learned"
     trial = rows["stage3"]
-    # Its fingertips touched the ball (radius 0.064 m) where the person had put it: the reach went to the
-    # learner's own triangulation of the ball, the only place it knows the ball from.
-    assert min(gap) < 0.1, min(gap)
     assert trial.outcome in ("grasped", "action_budget"), trial.outcome
     assert trial.data["actions"][:2] == ["search_track", "reach"]
     assert trial.data["other_area"] > 0.01  # the person across the table is in the robot's view
 
     # The recording has the person's hand on the ball and the learner's decisions.
     with SessionReader(study["mcap"]) as rec:
-        inputs = [m.data for m in rec.messages(["/human_inputs"])]
+        inputs = [m for m in rec.messages(["/human_inputs"])]
         decisions = [m.data["details"] for m in rec.messages(["/learner/decisions"])]
+        # After the release its fingertips touched the ball (radius 0.064 m) where the person had put it:
+        # the reach went to the learner's own triangulation of the ball, the only place it knows the ball
+        # from. Every recorded pose counts: the touch can be brief, as when the approach knocks the ball
+        # and it rolls away (MuJoCo's ball has no rolling resistance).
+        released, end = inputs[-1].t, rec.time_range()[1]
+        gap, ball_at = [], []
+        for t in np.arange(released, end, 0.02):
+            pose = rec.poses_at(t)
+            gap.append(min(np.linalg.norm(pose[h][0] - pose["ball"][0]) for h in TIPS))
+            ball_at.append(pose["ball"][0])
+    touch = int(np.argmin(gap))
+    assert gap[touch] < 0.1, gap[touch]
+    assert np.linalg.norm(ball_at[touch] - brought) < 0.05, (ball_at[touch], brought)  # where it was put
+    inputs = [m.data for m in inputs]
     kinds = [i["kind"] for i in inputs]
     assert kinds[0] == "grab" and inputs[0]["body"] == "ball" and kinds[-1] == "release" and "drag" in kinds
     assert [d.get("action") for d in decisions if "action" in d][:2] == ["search_track", "reach"]
