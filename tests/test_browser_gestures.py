@@ -26,6 +26,7 @@ EXP = {"Authorization": f"Bearer {TOKEN}"}
 SEED = 0
 VIEWPORT = {"width": 1000, "height": 650}
 OBJECTS = ("red_block", "blue_cylinder", "yellow_ball", "green_box")
+G_X = 1.14  # [m] the learner's g (x below it), the `boundary` of tests/protocols/pointing_live.toml
 
 pytestmark = BROWSER_MARKS
 
@@ -111,18 +112,22 @@ def test_the_participant_answers_the_robots_pointing_by_dragging_the_object_into
                 page.mouse.move(ox + x0 + s * (x1 - x0), oy + y0 + s * (y1 - y0))
                 time.sleep(0.05)
             wait_for(lambda: live.status()["holding"] == wanted, 5, "the grab to reach the world")
+            # The round ends as soon as the robot sees the object within g, perhaps while it is still carried
+            # (the session then stops stepping, and the object stays where it was).
+            ended = lambda: len(live.status()["study"]["results"]) == 2  # noqa: E731
             within = lambda: live.body_positions()[wanted][0] < reach - 0.05  # noqa: E731
-            wait_for(within, 8, f"the object to come within reach (at {live.body_positions()[wanted]})")
+            wait_for(
+                lambda: within() or ended(), 8, f"the object to come within reach ({live.body_positions()[wanted]})"
+            )
             brought = np.array(live.body_positions()[wanted])
             time.sleep(0.3)
             page.mouse.up()
-            # The robot sees the object within g and the round ends, perhaps before the hand has let go.
-            wait_for(lambda: len(live.status()["study"]["results"]) == 2, 30, "the round to end")
+            wait_for(ended, 30, "the round to end")
         finally:
             page.close()
     study = live.status()["study"]
     httpx.post(f"{base}/api/sessions/{sid}/stop", headers=EXP, timeout=30)
-    assert brought[0] < reach - 0.05, brought  # within reach
+    assert brought[0] < G_X, brought  # where the robot's g holds: brought towards its reach
     assert live.status()["inputs"]["rejected"] == 0
 
     db = open_database(app.state.settings.database_url)
@@ -135,7 +140,7 @@ def test_the_participant_answers_the_robots_pointing_by_dragging_the_object_into
     assert (round_.outcome, round_.success) == ("helped", True), (round_.outcome, round_.data)
     assert round_.data["object_of_interest"] == wanted  # the person read the pointing right
     assert "RG(obj)" in round_.data["actions"]
-    assert round_.data["object_position"][0] < 1.14  # the robot's own triangulation: within g
+    assert round_.data["object_position"][0] < G_X  # the robot's own triangulation: within g
 
     with SessionReader(study["mcap"]) as rec:
         inputs = [m.data for m in rec.messages(["/human_inputs"])]
