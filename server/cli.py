@@ -90,7 +90,7 @@ def _resim(args: argparse.Namespace) -> int:
     from studies.resimulate import resimulate_main
 
     try:
-        return resimulate_main(args.file, args.out, args.config)
+        return resimulate_main(args.file, args.out, args.config, args.protocol)
     except StudiesError as exc:
         print(f"dyad resim: {exc}", file=sys.stderr)
         return 2
@@ -139,6 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", help="the session's MCAP file")
     p.add_argument("--out", required=True, help="the re-simulated session's MCAP file")
     p.add_argument("--config", default=None, help="JSON (or a .json file) of learner config overrides: an ablation")
+    p.add_argument(
+        "--protocol", default=None, metavar="FILE.toml", help="the recorded protocol's file, when not found by name"
+    )
     p.set_defaults(func=_resim)
     return parser
 

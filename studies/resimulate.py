@@ -122,8 +122,15 @@ def _recorded(
     return meta, episodes, inputs, outcomes
 
 
-def resimulate(recording: str | Path, out: str | Path, learner_config: dict[str, Any] | None = None) -> ResimReport:
-    """Re-run `recording`'s inputs, write the re-run to `out` (MCAP) and compare the two."""
+def resimulate(
+    recording: str | Path,
+    out: str | Path,
+    learner_config: dict[str, Any] | None = None,
+    protocol_file: str | Path | None = None,
+) -> ResimReport:
+    """Re-run `recording`'s inputs, write the re-run to `out` (MCAP) and compare the two. The protocol is
+    found by the name in the recording's metadata, or read from `protocol_file` (a studio's own
+    `protocol_dir`, a file elsewhere); either way it must be the recorded one, name and hash."""
     import mujoco
 
     from sim.world import World
@@ -140,7 +147,21 @@ def resimulate(recording: str | Path, out: str | Path, learner_config: dict[str,
     for key in ("protocol", "protocol_hash", "seed", "participant"):
         if key not in meta:
             raise StudiesError(f"{recording.name}: metadata lacks {key!r}; only sessions of a protocol re-simulate")
-    protocol = resolve_protocol(str(meta["protocol"]))
+    if protocol_file is None:
+        try:
+            protocol = resolve_protocol(str(meta["protocol"]))
+        except StudiesError as exc:
+            elsewhere = "if it lives elsewhere (a studio's protocol_dir), pass its file (--protocol FILE.toml)"
+            raise StudiesError(f"{exc}; {elsewhere}") from None
+    else:
+        if not Path(protocol_file).is_file() or Path(protocol_file).suffix != ".toml":
+            raise StudiesError(f"no protocol file {protocol_file} (a .toml file)")
+        protocol = resolve_protocol(str(protocol_file))
+        if protocol.name != meta["protocol"]:
+            raise StudiesError(
+                f"{protocol_file} is protocol {protocol.name!r}; "
+                f"{recording.name} was recorded with {meta['protocol']!r}"
+            )
     if protocol.hash != meta["protocol_hash"]:
         raise StudiesError(
             f"protocol {protocol.name!r} changed since {recording.name} was recorded "
@@ -228,8 +249,9 @@ def _compare_joints(recording: Path, out: Path, report: ResimReport) -> None:
         report.first_divergence_s = float(ta[ia][bad[0]]) if len(bad) else None
 
 
-def resimulate_main(file: str, out: str, config: str | None) -> int:
-    """`dyad resim FILE --out FILE [--config JSON]`: prints the report as JSON; exit 1 if it diverged."""
+def resimulate_main(file: str, out: str, config: str | None, protocol: str | None = None) -> int:
+    """`dyad resim FILE --out FILE [--config JSON] [--protocol FILE.toml]`: prints the report as JSON;
+    exit 1 if it diverged."""
     overrides: dict[str, Any] = {}
     if config:
         text = Path(config).read_text() if config.endswith(".json") and Path(config).is_file() else config
@@ -241,7 +263,7 @@ def resimulate_main(file: str, out: str, config: str | None) -> int:
             raise StudiesError("--config must be a JSON object of learner config keys")
     if not Path(file).is_file():
         raise StudiesError(f"no such recording {file}")
-    report = resimulate(file, out, overrides)
+    report = resimulate(file, out, overrides, protocol)
     print(json.dumps(report.to_dict(), indent=2))
     if not overrides and not report.identical:
         print("dyad resim: the re-run diverged from the recording", file=sys.stderr)

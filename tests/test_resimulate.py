@@ -143,3 +143,28 @@ def test_a_live_studio_session_re_simulates_exactly(tmp_path):
     report = resimulate(study["mcap"], tmp_path / "again.mcap")
     assert report.inputs_replayed >= 21 and report.joint_samples > 100
     assert report.identical and report.max_joint_divergence == 0.0, report.to_dict()
+
+
+def test_a_session_of_a_protocol_file_outside_the_library_re_simulates_from_that_file(tmp_path, capsys):
+    """A studio's own protocol_dir, or any .toml file: found by --protocol, checked by name and hash."""
+    library = Path(__file__).resolve().parent.parent / "studies" / "protocols" / "demo.toml"
+    own = tmp_path / "mine" / "demo_own.toml"
+    own.parent.mkdir()
+    own.write_text(library.read_text().replace('name = "demo"', 'name = "demo_own"', 1))
+    run_protocol(str(own), 0, tmp_path / "run", participants=1, progress=False)
+    (path,) = sorted((tmp_path / "run").glob("*.mcap"))
+
+    with pytest.raises(StudiesError, match="unknown protocol 'demo_own'.*pass its file"):
+        resimulate(path, tmp_path / "a.mcap")
+    report = resimulate(path, tmp_path / "b.mcap", protocol_file=own)
+    assert report.identical and report.max_joint_divergence == 0.0 and report.inputs_replayed > 0
+    assert resimulate_main(str(path), str(tmp_path / "c.mcap"), None, str(own)) == 0
+    assert json.loads(capsys.readouterr().out)["max_joint_divergence"] == 0.0
+
+    with pytest.raises(StudiesError, match="was recorded with 'demo_own'"):
+        resimulate(path, tmp_path / "d.mcap", protocol_file=library)  # another protocol's file
+    with pytest.raises(StudiesError, match="no protocol file"):
+        resimulate(path, tmp_path / "e.mcap", protocol_file=tmp_path / "missing.toml")
+    own.write_text(own.read_text().replace('version = "', 'version = "9', 1))  # edited since: a new hash
+    with pytest.raises(StudiesError, match="changed since"):
+        resimulate(path, tmp_path / "f.mcap", protocol_file=own)
