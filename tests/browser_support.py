@@ -1,5 +1,6 @@
 """What the browser tests share: Debian's Chromium, a real uvicorn serving the studio on a free port in a
-background thread, a Playwright browser, waiting, and projecting world points to the viewer's pixels.
+background thread, a Playwright browser, creating a live session, waiting, projecting world points to
+the viewer's pixels, and dragging with the mouse.
 
 SwiftShader renders WebGL on the same two cores as the server, so each test file keeps to a page load or
 two; `BROWSER_MARKS` marks a module `browser` and skips it, loudly, where Chromium is missing.
@@ -121,3 +122,26 @@ def open_viewer(page, url: str, live) -> None:
     wait_for(lambda: live.status()["viewer_clients"] == 1, 10, "the relayed viewer client")
     for close in page.locator("button.mantine-Notification-closeButton").all():
         close.click()
+
+
+def create_session(base: str, app, body: dict, headers: dict) -> tuple[dict, object]:
+    """POST /api/sessions with `body` as the experimenter: (the created session's JSON, its LiveSession)."""
+    import httpx
+
+    r = httpx.post(f"{base}/api/sessions", json=body, headers=headers, timeout=60)
+    assert r.status_code == 201, r.text
+    created = r.json()
+    return created, app.state.registry.get(created["id"]).live
+
+
+def drag(page, start, goals, steps: int = 30, pause: float = 0.04) -> None:
+    """Mouse down at `start` (pixels), move through each goal in `steps` steps, keep the button down."""
+    page.mouse.move(*start)
+    page.mouse.down()
+    here = np.asarray(start, float)
+    for goal in goals:
+        goal = np.asarray(goal, float)
+        for s in np.linspace(0.0, 1.0, steps + 1)[1:]:
+            page.mouse.move(*(here + (goal - here) * s))
+            time.sleep(pause)
+        here = goal

@@ -19,7 +19,16 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from browser_support import BROWSER_MARKS, launch_browser, open_viewer, project, serve_studio, wait_for
+from browser_support import (
+    BROWSER_MARKS,
+    create_session,
+    drag,
+    launch_browser,
+    open_viewer,
+    project,
+    serve_studio,
+    wait_for,
+)
 
 PROTOCOLS = Path(__file__).resolve().parent / "protocols"
 SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshots" / "live_declarative.png"
@@ -50,11 +59,8 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
 
     base, app = studio
     reach = reach_limit()  # measured from the world's model [m]
-    r = httpx.post(f"{base}/api/sessions", json={"protocol": "declarative_live", "seed": SEED}, headers=EXP, timeout=60)
-    assert r.status_code == 201, r.text
-    created = r.json()
+    created, live = create_session(base, app, {"protocol": "declarative_live", "seed": SEED}, EXP)
     sid = created["id"]
-    live = app.state.registry.get(sid).live
     with launch_browser() as browser:
         page = browser.new_page(viewport=VIEWPORT)
         try:
@@ -81,11 +87,7 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
             x0, y0 = project(ball, camera, canvas["width"], canvas["height"])
             x1, y1 = project(ball - DRAG_M * right, camera, canvas["width"], canvas["height"])
             ox, oy = canvas["x"], canvas["y"]
-            page.mouse.move(ox + x0, oy + y0)
-            page.mouse.down()
-            for s in np.linspace(0.0, 1.0, 21)[1:]:
-                page.mouse.move(ox + x0 + s * (x1 - x0), oy + y0 + s * (y1 - y0))
-                time.sleep(0.05)
+            drag(page, (ox + x0, oy + y0), [(ox + x1, oy + y1)], steps=20, pause=0.05)
             wait_for(lambda: live.status()["holding"] == "ball", 5, "the grab to reach the world")
             within = lambda: live.body_positions()["ball"][0] < reach - 0.1  # noqa: E731
             wait_for(within, 5, f"the ball to come within reach (at {live.body_positions()['ball']})")
@@ -147,10 +149,8 @@ def test_the_declarative_protocol_runs_live_in_its_own_world(studio):
     """The study's own protocol as a live session: its [world] (320 x 240 cameras) and its learner,
     stepping at real time, the robot looking at the empty table first (no browser needed for this)."""
     base, app = studio
-    r = httpx.post(f"{base}/api/sessions", json={"protocol": "declarative", "start": True}, headers=EXP, timeout=60)
-    assert r.status_code == 201, r.text
-    sid = r.json()["id"]
-    live = app.state.registry.get(sid).live
+    created, live = create_session(base, app, {"protocol": "declarative", "start": True}, EXP)
+    sid = created["id"]
     try:
         wait_for(lambda: live.status()["sim_time"] > 1.0, 20, "the session to step")
         study = live.status()["study"]

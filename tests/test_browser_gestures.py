@@ -17,7 +17,17 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from browser_support import BROWSER_MARKS, SCREENSHOTS, launch_browser, open_viewer, project, serve_studio, wait_for
+from browser_support import (
+    BROWSER_MARKS,
+    SCREENSHOTS,
+    create_session,
+    drag,
+    launch_browser,
+    open_viewer,
+    project,
+    serve_studio,
+    wait_for,
+)
 
 PROTOCOLS = Path(__file__).resolve().parent / "protocols"
 SCREENSHOT = SCREENSHOTS / "live_pointing.png"
@@ -74,11 +84,8 @@ def test_the_participant_answers_the_robots_pointing_by_dragging_the_object_into
 
     base, app = studio
     reach = reach_limit()
-    r = httpx.post(f"{base}/api/sessions", json={"protocol": "pointing_live", "seed": SEED}, headers=EXP, timeout=60)
-    assert r.status_code == 201, r.text
-    created = r.json()
+    created, live = create_session(base, app, {"protocol": "pointing_live", "seed": SEED}, EXP)
     sid = created["id"]
-    live = app.state.registry.get(sid).live
     with launch_browser() as browser:
         page = browser.new_page(viewport=VIEWPORT)
         try:
@@ -106,11 +113,7 @@ def test_the_participant_answers_the_robots_pointing_by_dragging_the_object_into
             x0, y0 = project(start, camera, canvas["width"], canvas["height"])
             x1, y1 = project(goal, camera, canvas["width"], canvas["height"])
             ox, oy = canvas["x"], canvas["y"]
-            page.mouse.move(ox + x0, oy + y0)
-            page.mouse.down()
-            for s in np.linspace(0.0, 1.0, 21)[1:]:
-                page.mouse.move(ox + x0 + s * (x1 - x0), oy + y0 + s * (y1 - y0))
-                time.sleep(0.05)
+            drag(page, (ox + x0, oy + y0), [(ox + x1, oy + y1)], steps=20, pause=0.05)
             wait_for(lambda: live.status()["holding"] == wanted, 5, "the grab to reach the world")
             # The round ends as soon as the robot sees the object within g, perhaps while it is still carried
             # (the session then stops stepping, and the object stays where it was).

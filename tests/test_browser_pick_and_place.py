@@ -16,7 +16,16 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from browser_support import BROWSER_MARKS, launch_browser, open_viewer, project, serve_studio, wait_for
+from browser_support import (
+    BROWSER_MARKS,
+    create_session,
+    drag,
+    launch_browser,
+    open_viewer,
+    project,
+    serve_studio,
+    wait_for,
+)
 
 from server.viewer import CameraView
 
@@ -90,28 +99,12 @@ def studio():
         yield served
 
 
-def drag(page, start, goals, steps: int = 30, pause: float = 0.04) -> None:
-    """Mouse down at `start` (pixels), move through each goal in `steps` steps, keep the button down."""
-    page.mouse.move(*start)
-    page.mouse.down()
-    here = np.asarray(start, float)
-    for goal in goals:
-        goal = np.asarray(goal, float)
-        for s in np.linspace(0.0, 1.0, steps + 1)[1:]:
-            page.mouse.move(*(here + (goal - here) * s))
-            time.sleep(pause)
-        here = goal
-
-
 def test_a_participant_demonstrates_one_drop_and_the_learner_maps_it_and_sees_the_reward(studio):
     from studies.recording.reader import SessionReader
 
     base, app = studio
-    r = httpx.post(f"{base}/api/sessions", json={"protocol": "pick_and_place_live", "start": True}, headers=EXP)
-    assert r.status_code == 201, r.text
-    created = r.json()
+    created, live = create_session(base, app, {"protocol": "pick_and_place_live", "start": True}, EXP)
     sid = created["id"]
-    live = app.state.registry.get(sid).live
     learner = wait_for(lambda: live._session is not None and live._session.learner, 20, "the study session")
     with launch_browser() as browser:
         page = browser.new_page(viewport=VIEWPORT)
