@@ -9,7 +9,10 @@ contact when the robot looked at them within `window_s`). Each event is noticed 
 probability (a single gaze rarely, alternating gazes more, pointing most); the object is read along the
 robot's line of sight or arm with angular noise, so under gaze adjacent objects get confused. A noticed
 gesture is answered after `reaction_s`: the object is carried to the robot, sometimes first to a place
-still beyond its reach (`p_outside_reach`) and moved closer after `retry_s` or the next gesture.
+still beyond its reach (`p_outside_reach`; after a pointing gesture `p_outside_reach_point`, as the
+out-stretched hand shows where it goes). After `retry_s` or at the next gesture they look again, and an
+object that is not where the robot can take it (put down short, stopped by the robot's hand on the way
+and fallen, rolled off) is moved closer, up to `max_tries` hand-overs a round.
 Profiles (numbers in the protocol's phase params, `[phases.params.participants.<profile>]`):
 naive, knowledgeable (hesitant, over-analysing), robot_experienced (reads gaze by the dominant eye, a bias
 of `dominant_eye_bias_rad`, until they realise, `p_realise` per round), bored_tester (after
@@ -45,7 +48,12 @@ class GestureProfile:
     point_noise_rad: float
     p_outside_reach: float
     reaction_s: float
+    # after a pointing gesture: the out-stretched hand shows where the object goes (000 §V-B: pointing
+    # "causes less ambiguity regarding which is the desired object and where it needs to be placed");
+    # None: as after a gaze
+    p_outside_reach_point: float | None = None
     retry_s: float = 2.5
+    max_tries: int = 3  # hand-overs of one chosen object in a round
     window_s: float = 4.0
     reach_x: tuple[float, float] = (0.82, 0.95)  # where they put the object for the robot [m]
     outside_x: tuple[float, float] = (1.17, 1.28)  # "close enough" that is not [m]
@@ -99,7 +107,9 @@ class GestureParticipant:
         self._fix_dir, self._fix_since, self._fixation, self._contact_at = None, 0.0, None, -1e9
         self._hands: dict[str, tuple] = {}
         self._chosen: str | None = None
-        self._outside_since: float | None = None
+        self._placed_at: float | None = None  # when they last put the object down for the robot
+        self._set_z: dict[str, float] = {}  # each object's height where it stood, as it is put down again
+        self._tries = 0  # hand-overs of the object chosen now
         self.round = {"noticed": [], "events": 0, "handed": None, "tries": 0, "test": None}
         self.log.append(self.round)
         self._plan = None
@@ -122,21 +132,30 @@ class GestureParticipant:
                 return step
             self._plan = None
         events = self._watch(view)
-        if self._chosen is None:
-            for kind, target, p in events:
-                if target is not None and self.rng.random() < p:
-                    self.round["noticed"].append(kind)
-                    self._chosen = target
-                    self.round["handed"] = target
-                    outside = self.rng.random() < self.p.p_outside_reach
-                    self._plan = self._hand_over(view, target, outside)
-                    break
-        elif self._outside_since is not None:
-            waited = view.time - self._outside_since > self.p.retry_s
-            if waited or events:
-                self._outside_since = None
-                self._plan = self._hand_over(view, self._chosen, False)
+        for kind, target, p in events:
+            # a first gesture noticed; or, once an object is handed, the robot pointing at another one:
+            # they took the wrong one (000 §V-B: the arm shows which object it wants)
+            other = self._chosen is not None and kind.startswith("point") and target != self._chosen
+            if target is not None and (self._chosen is None or other) and self.rng.random() < p:
+                self.round["noticed"].append(kind)
+                self._chosen, self._tries = target, 0
+                self.round["handed"] = target
+                self._plan = self._hand_over(view, target, self.rng.random() < self._p_outside(kind))
+                return []
+        if self._chosen is not None and self._placed_at is not None:
+            # they look again after `retry_s`, or at a gesture: is it where the robot can take it?
+            short = view.object_position(self._chosen)[0] > self.p.reach_x[1] + 0.05
+            if view.time - self._placed_at > self.p.retry_s or (events and short):
+                self._placed_at = None
+                if short and self._tries < self.p.max_tries:
+                    self._plan = self._hand_over(view, self._chosen, False)
         return []
+
+    def _p_outside(self, kind: str) -> float:
+        """How likely the first placement falls short of the robot's reach, for the gesture noticed."""
+        p = self.p
+        pointed = kind.startswith("point") and p.p_outside_reach_point is not None
+        return p.p_outside_reach_point if pointed else p.p_outside_reach
 
     # -- what they see --------------------------------------------------------------------------------
     def _read(self, view: PersonView, origin: np.ndarray, direction: np.ndarray, noise: float) -> str | None:
@@ -169,6 +188,9 @@ class GestureParticipant:
         R = view.body_axes("head_tilt")
         eye, gaze = view.body_position("head_tilt") + R @ EYE, R[:, 0]
         person = view.body_position("avatar") + [0.0, 0.0, AVATAR_EYES]
+        reaching = any(
+            np.linalg.norm(view.body_position(f"{side}_hand_palm") - h[0]) >= 0.002 for side, h in self._hands.items()
+        )
         if self._fix_dir is None or np.arccos(np.clip(gaze @ self._fix_dir, -1, 1)) > 0.03:
             self._fix_dir, self._fix_since = gaze.copy(), t  # the head moves: no fixation yet
         elif t - self._fix_since > 0.3:
@@ -192,7 +214,8 @@ class GestureParticipant:
                     kind, prob = (
                         ("gaze_alternating", p.p_gaze_alternating) if alternating else ("gaze", p.p_gaze_single)
                     )
-                    events.append((kind, seen, prob))
+                    if not reaching:  # an arm on its way out is watched, not the eyes (000 §V-B)
+                        events.append((kind, seen, prob))
         for side in ("left", "right"):
             palm, shoulder = view.body_position(f"{side}_hand_palm"), view.body_position(f"{side}_wam_link1")
             prev = self._hands.get(side)
@@ -218,20 +241,33 @@ class GestureParticipant:
     def _carry(self, view: PersonView, name: str, goal: np.ndarray) -> Iterator[list[HumanInput]]:
         start = view.object_position(name)
         yield [Grab(name, tuple(start), tuple(start))]
-        for q in path(start, goal, self.dt):
+        for q in path(start, goal, self.dt, self._clearance(view, start, goal)):
             yield [Drag(tuple(q))]
         yield [Release()]
+
+    @staticmethod
+    def _clearance(view: PersonView, start: np.ndarray, goal: np.ndarray, lift: float = 0.12) -> float:
+        """How high to lift the object: over a robot hand stretched out across its way (a person hands
+        the object past the hand rather than pushing it into the fingers)."""
+        lo, hi = sorted((float(goal[0]), float(start[0])))
+        for side in ("left", "right"):
+            palm = view.body_position(f"{side}_hand_palm")
+            near = min(abs(palm[1] - start[1]), abs(palm[1] - goal[1])) < 0.25
+            if lo - 0.15 < palm[0] < hi + 0.15 and near:
+                lift = max(lift, float(palm[2]) + 0.2 - float(start[2]))
+        return lift
 
     def _hand_over(self, view: PersonView, name: str, outside: bool) -> Iterator[list[HumanInput]]:
         for _ in range(int(self.p.reaction_s / self.dt)):
             yield []
         self.round["tries"] += 1
+        self._tries += 1
         start = view.object_position(name)
+        z = self._set_z.setdefault(name, float(start[2]))
         lo, hi = self.p.outside_x if outside else self.p.reach_x
-        goal = np.array([self.rng.uniform(lo, hi), float(np.clip(start[1], -0.3, 0.3)), start[2]])
+        goal = np.array([self.rng.uniform(lo, hi), float(np.clip(start[1], -0.3, 0.3)), z])
         yield from self._carry(view, name, goal)
-        if outside:
-            self._outside_since = view.time
+        self._placed_at = view.time
 
     def _test(self, view: PersonView) -> Iterator[list[HumanInput]]:
         """A bored tester's experiment before helping: hide an object a while, move one, or stack two."""

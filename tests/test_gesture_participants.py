@@ -86,26 +86,51 @@ def test_a_first_placement_beyond_reach_is_corrected(world):
     assert log["tries"] == 2 and pos["red_block"][0] < 1.0
 
 
-def test_pointing_is_read_from_the_outstretched_arm(world):
+def _arm_towards(world, position):
+    """The right arm's joints stretched towards `position` (out of reach: along the line to it)."""
     from sim.reach import solve_reach
 
-    params = {"stage": "pointing", "participants": {"naive": {**ALWAYS, "p_gaze_single": 0.0,
+    shoulder = world.data.xpos[world.model.body("right_wam_link1").id].copy()
+    toward = shoulder + (position - shoulder) * 0.7  # on the line to it, within reach
+    assert solve_reach(world, "right", toward) < 0.01
+    return world.data.qpos[world.index.groups["right_arm"].qpos].copy()
+
+
+def _point_round(world, numbers, steps=800):
+    """One round in which the right arm stretches towards the object at y = -0.15 and holds."""
+    params = {"stage": "pointing", "participants": {"naive": {**numbers, "p_gaze_single": 0.0,
                                                               "p_gaze_alternating": 0.0}}}  # fmt: skip
     ep = ScheduledEpisode("pointing_test", 0, False, True, 40.0, (), params)
     world.reset("dexter_gestures", 0, None, True)
     target = world.ground_truth().object_pos
     name = min(target, key=lambda n: abs(target[n][1] + 0.15))  # the object in the slot at y = -0.15
-    shoulder = world.data.xpos[world.model.body("right_wam_link1").id].copy()
-    toward = shoulder + (target[name] - shoulder) * 0.7  # on the line to it, within reach
-    assert solve_reach(world, "right", toward) < 0.01  # the right arm's joints stretched towards it
-    q = world.data.qpos[world.index.groups["right_arm"].qpos].copy()
+    q = _arm_towards(world, target[name])
     world.reset("dexter_gestures", 0, None, True)
     person = GestureParticipant("P01", np.random.default_rng(0), 0.01, "naive")
     view = PersonView(world)
     person.begin_episode(ep, view)
-    for _ in range(800):
+    for _ in range(steps):
         world.step({"right_arm": q, "head": np.array(OBJECT)}, person.poll(view))
-    assert person.log[-1]["noticed"] == ["point"] and person.log[-1]["handed"] == name
+    return person.log[-1], name, world.ground_truth().object_pos
+
+
+def test_pointing_is_read_from_the_outstretched_arm(world):
+    log, name, _ = _point_round(world, ALWAYS)
+    assert log["noticed"] == ["point"] and log["handed"] == name
+
+
+def test_a_pointed_hand_over_is_misplaced_at_its_own_rate(world):
+    """000 §V-B: the out-stretched hand shows where the object goes, so after a point the first placement
+    follows `p_outside_reach_point`, not the gaze's `p_outside_reach`."""
+    numbers = {**ALWAYS, "p_outside_reach": 1.0, "p_outside_reach_point": 0.0, "retry_s": 30.0}
+    log, name, pos = _point_round(world, numbers, steps=600)
+    assert log["noticed"] == ["point"] and log["tries"] == 1 and pos[name][0] < 1.0
+    log, name, pos = _point_round(world, {**numbers, "p_outside_reach_point": 1.0}, steps=600)
+    assert log["tries"] == 1 and 1.15 < pos[name][0] < 1.3  # put down short, waiting to retry
+    # after a gaze, p_outside_reach still holds
+    log, pos = _round(world, "naive", {**NEVER_SINGLE, "p_outside_reach": 1.0, "p_outside_reach_point": 0.0,
+                                       "retry_s": 1.0}, [OBJECT, PERSON, OBJECT], after=900)  # fmt: skip
+    assert log["tries"] == 2 and pos["red_block"][0] < 1.0
 
 
 def test_a_bored_tester_experiments_through_inputs_only(world):
@@ -126,3 +151,81 @@ def test_a_bored_tester_experiments_through_inputs_only(world):
     assert kinds[0] is None and all(k in ("hide", "move", "stack") for k in kinds[1:])
     assert moved[0] < 0.01  # not bored yet
     assert all(m > 0.02 or k == "hide" for m, k in zip(moved[1:], kinds[1:], strict=True))
+
+
+def test_an_object_that_does_not_stay_within_reach_is_put_right(world):
+    """An object put down within reach and then knocked away (here moved by the test, as the robot's hand
+    does when it stops a carry) is handed over again once the person looks back after `retry_s`."""
+    import mujoco
+
+    params = {"stage": "gaze", "participants": {"naive": {**NEVER_SINGLE, "retry_s": 1.0}}}
+    ep = ScheduledEpisode("gaze_test", 0, False, True, 40.0, (), params)
+    world.reset("dexter_gestures", 0, {"red_block": (1.38, -0.15), "yellow_ball": (1.38, 0.15),
+                                       "blue_cylinder": (1.38, 0.45), "green_box": (1.38, -0.45)}, True)  # fmt: skip
+    person = GestureParticipant("P01", np.random.default_rng(0), 0.01, "naive")
+    view = PersonView(world)
+    person.begin_episode(ep, view)
+    qpos = world.index.free_qpos["red_block"]
+    knocked = False
+    for k in range(1500):
+        head = OBJECT if k < 150 or k >= 300 else PERSON
+        world.step({"head": np.array(head)}, person.poll(view))
+        x = world.ground_truth().object_pos["red_block"][0]
+        released = person.log[-1]["tries"] == 1 and person._plan is None and x < 1.0
+        if released and not knocked:
+            world.data.qpos[qpos : qpos + 2] = [1.3, -0.15]
+            mujoco.mj_forward(world.model, world.data)
+            knocked = True
+    assert knocked and person.log[-1]["tries"] == 2
+    assert world.ground_truth().object_pos["red_block"][0] < 1.0
+
+
+def test_a_person_who_handed_the_wrong_object_hands_the_one_the_robot_points_at(world):
+    """Misled by the gaze (the dominant-eye reading), they hand the neighbour; the robot then points at
+    red_block, and they bring that one too (000 §V-B: the arm shows which object it wants)."""
+    layout = {"red_block": (1.38, -0.15), "yellow_ball": (1.38, 0.15), "blue_cylinder": (1.38, 0.45),
+              "green_box": (1.38, -0.45)}  # fmt: skip
+    world.reset("dexter_gestures", 0, layout, True)
+    q_point = _arm_towards(world, world.ground_truth().object_pos["red_block"])
+    numbers = {**NEVER_SINGLE, "dominant_eye_bias_rad": 0.22}
+    params = {"stage": "pointing", "participants": {"robot_experienced": numbers}}
+    ep = ScheduledEpisode("pointing_test", 0, False, True, 40.0, (), params)
+    world.reset("dexter_gestures", 0, layout, True)
+    q_rest = world.data.qpos[world.index.groups["right_arm"].qpos].copy()
+    person = GestureParticipant("P01", np.random.default_rng(0), 0.01, "robot_experienced")
+    view = PersonView(world)
+    person.begin_episode(ep, view)
+    for k in range(2200):
+        head, arm = (OBJECT if k < 150 or k >= 300 else PERSON), (q_point if k >= 900 else q_rest)
+        world.step({"head": np.array(head), "right_arm": arm}, person.poll(view))
+        if k == 899:
+            wrong = person.log[-1]["handed"]
+            assert wrong in ("yellow_ball", "green_box")  # the gaze misread
+    log, pos = person.log[-1], world.ground_truth().object_pos
+    assert log["noticed"][0] == "gaze_alternating" and log["noticed"][-1].startswith("point")
+    assert log["handed"] == "red_block" and pos["red_block"][0] < 1.0 and pos[wrong][0] < 1.0
+
+
+def test_while_an_arm_reaches_out_the_person_watches_the_arm_not_the_eyes(world):
+    """The same alternating gaze is answered with the arms still, and not while an arm is on its way out
+    (here the person never notices a point, so nothing is handed)."""
+    layout = {"red_block": (1.38, -0.15), "yellow_ball": (1.38, 0.15), "blue_cylinder": (1.38, 0.45),
+              "green_box": (1.38, -0.45)}  # fmt: skip
+    world.reset("dexter_gestures", 0, layout, True)
+    q_point = _arm_towards(world, world.ground_truth().object_pos["red_block"])
+    numbers = {**NEVER_SINGLE, "p_point": 0.0, "p_point_contact": 0.0}
+    params = {"stage": "pointing", "participants": {"naive": numbers}}
+    ep = ScheduledEpisode("pointing_test", 0, False, True, 40.0, (), params)
+    handed = {}
+    for reach in (False, True):
+        world.reset("dexter_gestures", 0, layout, True)
+        q_rest = world.data.qpos[world.index.groups["right_arm"].qpos].copy()
+        person = GestureParticipant("P01", np.random.default_rng(0), 0.01, "naive")
+        view = PersonView(world)
+        person.begin_episode(ep, view)
+        for k in range(900):
+            head = OBJECT if k < 150 or k >= 300 else PERSON
+            s = float(np.clip((k - 300) / 200, 0.0, 1.0)) if reach else 0.0  # out over 2 s from the look
+            world.step({"head": np.array(head), "right_arm": q_rest + s * (q_point - q_rest)}, person.poll(view))
+        handed[reach] = person.log[-1]["handed"]
+    assert handed == {False: "red_block", True: None}
