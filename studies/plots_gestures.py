@@ -112,10 +112,11 @@ def fig10(gaze: list[dict], pointing: list[dict], out: Path) -> Path:
             ax.bar(x + width, rs, width, color="C1", label="reused gaze skeleton, no training" if k == 0 else None)
     ax.set_xticks(range(len(pointing)), [f"seed {p['seed']}" for p in pointing], fontsize=8)
     ax.axhline(0.25, color="C3", linestyle="--", linewidth=1, label="baseline 0.25")
-    ax.set_ylim(0, 1)
+    ax.set_ylim(0, 1.22)  # room above rates of 1 for the legend
+    ax.set_yticks([0, 0.2, 0.4, 0.6, 0.8, 1.0])
     ax.set_ylabel("success rate")
     ax.set_title("Pointing against the gaze gesture (cf. 000 Fig. 10)", fontsize=10)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="upper center", ncol=4)
     return _save(fig, out / "gestures_fig10_pointing_vs_gaze.png")
 
 
