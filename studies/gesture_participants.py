@@ -10,9 +10,11 @@ probability (a single gaze rarely, alternating gazes more, pointing most); the o
 robot's line of sight or arm with angular noise, so under gaze adjacent objects get confused. A noticed
 gesture is answered after `reaction_s`: the object is carried to the robot, sometimes first to a place
 still beyond its reach (`p_outside_reach`; after a pointing gesture `p_outside_reach_point`, as the
-out-stretched hand shows where it goes). After `retry_s` or at the next gesture they look again, and an
-object that is not where the robot can take it (put down short, stopped by the robot's hand on the way
-and fallen, rolled off) is moved closer, up to `max_tries` hand-overs a round.
+out-stretched hand shows where it goes), lifted over a robot hand stretched out across the way. After
+`retry_s` or at the next gesture they look again, and an object that is not where the robot can take it
+(put down short, knocked or rolled away) is moved closer, up to `max_tries` hand-overs of one object a
+round. Having handed one object, they bring another if the robot points at it (they took the wrong one).
+While a robot arm moves out they watch the arm: a gaze then is not answered, the point it ends in is.
 Profiles (numbers in the protocol's phase params, `[phases.params.participants.<profile>]`):
 naive, knowledgeable (hesitant, over-analysing), robot_experienced (reads gaze by the dominant eye, a bias
 of `dominant_eye_bias_rad`, until they realise, `p_realise` per round), bored_tester (after

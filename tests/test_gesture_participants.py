@@ -229,3 +229,23 @@ def test_while_an_arm_reaches_out_the_person_watches_the_arm_not_the_eyes(world)
             world.step({"head": np.array(head), "right_arm": q_rest + s * (q_point - q_rest)}, person.poll(view))
         handed[reach] = person.log[-1]["handed"]
     assert handed == {False: "red_block", True: None}
+
+
+def test_the_object_is_carried_over_a_hand_stretched_out_across_its_way(world):
+    """With the right arm out towards red_block, its hand-over passes over the hand, not into it."""
+    world.reset("dexter_gestures", 0, None, True)
+    q = _arm_towards(world, world.ground_truth().object_pos["red_block"])
+    params = {"stage": "pointing", "participants": {"naive": ALWAYS}}
+    ep = ScheduledEpisode("pointing_test", 0, False, True, 40.0, (), params)
+    world.reset("dexter_gestures", 0, None, True)
+    person = GestureParticipant("P01", np.random.default_rng(0), 0.01, "naive")
+    view = PersonView(world)
+    person.begin_episode(ep, view)
+    top, palm = 0.0, None
+    for _ in range(900):
+        world.step({"right_arm": q, "head": np.array(OBJECT)}, person.poll(view))
+        top = max(top, world.ground_truth().object_pos["red_block"][2])
+        palm = view.body_position("right_hand_palm") if palm is None and person.log[-1]["tries"] else palm
+    assert person.log[-1]["handed"] == "red_block" and person.log[-1]["tries"] == 1
+    assert top > palm[2] + 0.1  # lifted over the hand
+    assert world.ground_truth().object_pos["red_block"][0] < 1.0
