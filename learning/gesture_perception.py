@@ -39,7 +39,7 @@ class GesturePerceptionConfig:
     ray_gap: float = 0.02  # [m] the two rays must pass this near their point
     smoothing: float = 0.3  # weight of a new triangulation of a still object
     jump: float = 0.08  # [m] a triangulation this far off restarts the estimate (the object moved)
-    silhouette: float = 0.7  # a view with less of its largest solid angle × depth² this episode is partly hidden
+    silhouette: float = 0.7  # a view with less of its largest area × depth² this episode is partly hidden
     base: PerceptionConfig = field(default_factory=lambda: PerceptionConfig(learn_background=False))
 
 
@@ -97,16 +97,12 @@ class GesturePerception:
             dirs.append(R @ np.array([xy[0], xy[1], 1.0]))
         return triangulate_consistent(origins, dirs, self.config.ray_gap)
 
-    def _complete(self, head, areas: dict[str, float], p: np.ndarray, image_xy: dict[str, np.ndarray]) -> bool:
-        """Every view shows at least `silhouette` of the largest solid angle × depth² seen this episode.
-        A pixel at normalised image position (x, y) spans cos³θ of the solid angle of one at the centre
-        (cos θ = 1 / √(1 + x² + y²)), so an object near the image's edge covers more pixels than the
-        same object centred: the pixel area alone would make every later centred view "partly hidden"."""
+    def _complete(self, head, areas: dict[str, float], p: np.ndarray) -> bool:
+        """Every view shows at least `silhouette` of the largest area × depth² seen this episode."""
         complete = True
         for cam, area in areas.items():
             _, o = camera_pose(self.kinematics, head, self.config.base.cameras[cam])
-            cos3 = (1.0 + float(np.sum(np.asarray(image_xy[cam], float) ** 2))) ** -1.5
-            size = area * cos3 * float(np.sum((p - o) ** 2))
+            size = area * float(np.sum((p - o) ** 2))
             best = self._silhouette.get(cam, 0.0)
             self._silhouette[cam] = max(best, size)
             complete &= size >= self.config.silhouette * best
@@ -130,7 +126,7 @@ class GesturePerception:
                     cam_model = PinholeCamera(img.shape[1], img.shape[0], cfg.base.fovy_deg)
                     objects[cam], areas[cam] = cam_model.normalised(seg.centroid), seg.area
             p = self._triangulate(head, objects)
-            if p is not None and not self._complete(head, areas, p, objects):
+            if p is not None and not self._complete(head, areas, p):
                 p = None  # partly hidden (behind a hand, an arm): its centroid is not its centre
             if p is not None:
                 old = self._position
