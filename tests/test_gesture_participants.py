@@ -15,6 +15,9 @@ PERSON, OBJECT = (0.0, 0.2), (-0.2, 0.55)  # head (pan, tilt): at the person; at
 ALWAYS = {"p_gaze_single": 1.0, "p_gaze_alternating": 1.0, "p_point": 1.0, "p_point_contact": 1.0,
           "gaze_noise_rad": 0.0, "point_noise_rad": 0.0, "p_outside_reach": 0.0, "reaction_s": 0.2}  # fmt: skip
 NEVER_SINGLE = {**ALWAYS, "p_gaze_single": 0.0}
+# the four slots out of reach, red_block at y = -0.15
+LAYOUT = {"red_block": (1.38, -0.15), "yellow_ball": (1.38, 0.15), "blue_cylinder": (1.38, 0.45),
+          "green_box": (1.38, -0.45)}  # fmt: skip
 
 
 @pytest.fixture
@@ -26,15 +29,20 @@ def world():
     w.close()
 
 
+def _seat(world, ep, profile="naive", seed=0):
+    """A simulated person at the table for episode `ep`, and what they see."""
+    person = GestureParticipant("P01", np.random.default_rng(seed), 0.01, profile)
+    view = PersonView(world)
+    person.begin_episode(ep, view)
+    return person, view
+
+
 def _round(world, profile, numbers, heads, name="naive", seed=0, steps_per_look=150, after=400):
     """One round: the robot's head looks where `heads` says, then holds; the person watches and acts."""
     params = {"stage": "gaze", "participants": {name: numbers}}
     ep = ScheduledEpisode("gaze_test", 0, False, True, 40.0, (), params)
-    world.reset("dexter_gestures", 0, {"red_block": (1.38, -0.15), "yellow_ball": (1.38, 0.15),
-                                       "blue_cylinder": (1.38, 0.45), "green_box": (1.38, -0.45)}, True)  # fmt: skip
-    person = GestureParticipant("P01", np.random.default_rng(seed), 0.01, name)
-    view = PersonView(world)
-    person.begin_episode(ep, view)
+    world.reset("dexter_gestures", 0, LAYOUT, True)
+    person, view = _seat(world, ep, name, seed)
     for head in [*heads, heads[-1]]:
         for _ in range(steps_per_look if head is not heads[-1] else after):
             world.step({"head": np.array(head)}, person.poll(view))
@@ -106,9 +114,7 @@ def _point_round(world, numbers, steps=800):
     name = min(target, key=lambda n: abs(target[n][1] + 0.15))  # the object in the slot at y = -0.15
     q = _arm_towards(world, target[name])
     world.reset("dexter_gestures", 0, None, True)
-    person = GestureParticipant("P01", np.random.default_rng(0), 0.01, "naive")
-    view = PersonView(world)
-    person.begin_episode(ep, view)
+    person, view = _seat(world, ep, "naive", 0)
     for _ in range(steps):
         world.step({"right_arm": q, "head": np.array(OBJECT)}, person.poll(view))
     return person.log[-1], name, world.ground_truth().object_pos
@@ -160,11 +166,8 @@ def test_an_object_that_does_not_stay_within_reach_is_put_right(world):
 
     params = {"stage": "gaze", "participants": {"naive": {**NEVER_SINGLE, "retry_s": 1.0}}}
     ep = ScheduledEpisode("gaze_test", 0, False, True, 40.0, (), params)
-    world.reset("dexter_gestures", 0, {"red_block": (1.38, -0.15), "yellow_ball": (1.38, 0.15),
-                                       "blue_cylinder": (1.38, 0.45), "green_box": (1.38, -0.45)}, True)  # fmt: skip
-    person = GestureParticipant("P01", np.random.default_rng(0), 0.01, "naive")
-    view = PersonView(world)
-    person.begin_episode(ep, view)
+    world.reset("dexter_gestures", 0, LAYOUT, True)
+    person, view = _seat(world, ep, "naive", 0)
     qpos = world.index.free_qpos["red_block"]
     knocked = False
     for k in range(1500):
@@ -183,18 +186,14 @@ def test_an_object_that_does_not_stay_within_reach_is_put_right(world):
 def test_a_person_who_handed_the_wrong_object_hands_the_one_the_robot_points_at(world):
     """Misled by the gaze (the dominant-eye reading), they hand the neighbour; the robot then points at
     red_block, and they bring that one too (000 §V-B: the arm shows which object it wants)."""
-    layout = {"red_block": (1.38, -0.15), "yellow_ball": (1.38, 0.15), "blue_cylinder": (1.38, 0.45),
-              "green_box": (1.38, -0.45)}  # fmt: skip
-    world.reset("dexter_gestures", 0, layout, True)
+    world.reset("dexter_gestures", 0, LAYOUT, True)
     q_point = _arm_towards(world, world.ground_truth().object_pos["red_block"])
     numbers = {**NEVER_SINGLE, "dominant_eye_bias_rad": 0.22}
     params = {"stage": "pointing", "participants": {"robot_experienced": numbers}}
     ep = ScheduledEpisode("pointing_test", 0, False, True, 40.0, (), params)
-    world.reset("dexter_gestures", 0, layout, True)
+    world.reset("dexter_gestures", 0, LAYOUT, True)
     q_rest = world.data.qpos[world.index.groups["right_arm"].qpos].copy()
-    person = GestureParticipant("P01", np.random.default_rng(0), 0.01, "robot_experienced")
-    view = PersonView(world)
-    person.begin_episode(ep, view)
+    person, view = _seat(world, ep, "robot_experienced", 0)
     for k in range(2200):
         head, arm = (OBJECT if k < 150 or k >= 300 else PERSON), (q_point if k >= 900 else q_rest)
         world.step({"head": np.array(head), "right_arm": arm}, person.poll(view))
@@ -209,20 +208,16 @@ def test_a_person_who_handed_the_wrong_object_hands_the_one_the_robot_points_at(
 def test_while_an_arm_reaches_out_the_person_watches_the_arm_not_the_eyes(world):
     """The same alternating gaze is answered with the arms still, and not while an arm is on its way out
     (here the person never notices a point, so nothing is handed)."""
-    layout = {"red_block": (1.38, -0.15), "yellow_ball": (1.38, 0.15), "blue_cylinder": (1.38, 0.45),
-              "green_box": (1.38, -0.45)}  # fmt: skip
-    world.reset("dexter_gestures", 0, layout, True)
+    world.reset("dexter_gestures", 0, LAYOUT, True)
     q_point = _arm_towards(world, world.ground_truth().object_pos["red_block"])
     numbers = {**NEVER_SINGLE, "p_point": 0.0, "p_point_contact": 0.0}
     params = {"stage": "pointing", "participants": {"naive": numbers}}
     ep = ScheduledEpisode("pointing_test", 0, False, True, 40.0, (), params)
     handed = {}
     for reach in (False, True):
-        world.reset("dexter_gestures", 0, layout, True)
+        world.reset("dexter_gestures", 0, LAYOUT, True)
         q_rest = world.data.qpos[world.index.groups["right_arm"].qpos].copy()
-        person = GestureParticipant("P01", np.random.default_rng(0), 0.01, "naive")
-        view = PersonView(world)
-        person.begin_episode(ep, view)
+        person, view = _seat(world, ep, "naive", 0)
         for k in range(900):
             head = OBJECT if k < 150 or k >= 300 else PERSON
             s = float(np.clip((k - 300) / 200, 0.0, 1.0)) if reach else 0.0  # out over 2 s from the look
@@ -238,9 +233,7 @@ def test_the_object_is_carried_over_a_hand_stretched_out_across_its_way(world):
     params = {"stage": "pointing", "participants": {"naive": ALWAYS}}
     ep = ScheduledEpisode("pointing_test", 0, False, True, 40.0, (), params)
     world.reset("dexter_gestures", 0, None, True)
-    person = GestureParticipant("P01", np.random.default_rng(0), 0.01, "naive")
-    view = PersonView(world)
-    person.begin_episode(ep, view)
+    person, view = _seat(world, ep, "naive", 0)
     top, palm = 0.0, None
     for _ in range(900):
         world.step({"right_arm": q, "head": np.array(OBJECT)}, person.poll(view))
