@@ -24,6 +24,7 @@ from server.input_rules import InputRules
 from sim.errors import InvalidInputError
 from sim.inputs import HumanInput
 from sim.observation import Observation
+from studies.clock import MAX_LAG  # behind the wall clock this far, the pacing gives up catching up
 
 log = logging.getLogger(__name__)
 
@@ -31,7 +32,6 @@ StepFn = Callable[[Any, list[HumanInput]], Observation]
 STATES = ("opening", "ready", "running", "paused", "finished", "stopped", "failed")
 PUBLISH_HZ = 30.0
 STATUS_HZ = 4.0
-MAX_LAG = 0.25  # [s] behind the wall clock before the pacing gives up catching up (and counts it)
 WARN_EVERY = 1.0  # [s] between warnings about rejected inputs
 STATE_WORDS = {  # what the participant's panel says in each state (running: what the robot is doing)
     "opening": "Connecting to the robot…",

@@ -283,5 +283,7 @@ class StudyLiveSession(LiveSession):
                 "late_ticks": clock.late_ticks if clock else 0,
                 "frames": clock.frames if clock else 0,
                 "late_frames": clock.late_frames if clock else 0,
+                "clock_slips": clock.slips if clock else 0,  # stalls the clock gave up catching up on
+                "clock_slipped_s": round(clock.slipped_s, 3) if clock else 0.0,
             }
         }
