@@ -134,8 +134,12 @@ def create_session(base: str, app, body: dict, headers: dict) -> tuple[dict, obj
     return created, app.state.registry.get(created["id"]).live
 
 
-def drag(page, start, goals, steps: int = 30, pause: float = 0.04) -> None:
-    """Mouse down at `start` (pixels), move through each goal in `steps` steps, keep the button down."""
+def drag(page, start, goals, steps: int = 30, pause: float = 0.04, until=None) -> None:
+    """Mouse down at `start` (pixels), move through each goal in `steps` steps, keep the button down.
+
+    `until()`, when given, is asked after every move: once it holds the hand stops where it is, as a
+    person watching the object stops once it is where they want it (on a slow machine each move of the
+    browser's mouse takes longer, and a blind path would carry the object further than they meant)."""
     page.mouse.move(*start)
     page.mouse.down()
     here = np.asarray(start, float)
@@ -143,5 +147,7 @@ def drag(page, start, goals, steps: int = 30, pause: float = 0.04) -> None:
         goal = np.asarray(goal, float)
         for s in np.linspace(0.0, 1.0, steps + 1)[1:]:
             page.mouse.move(*(here + (goal - here) * s))
+            if until is not None and until():
+                return
             time.sleep(pause)
         here = goal

@@ -13,7 +13,6 @@ the trial ended on the learner's own outcome with the person in its view.
 from __future__ import annotations
 
 import tempfile
-import time
 from pathlib import Path
 
 import httpx
@@ -87,15 +86,16 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
             x0, y0 = project(ball, camera, canvas["width"], canvas["height"])
             x1, y1 = project(ball - DRAG_M * right, camera, canvas["width"], canvas["height"])
             ox, oy = canvas["x"], canvas["y"]
-            drag(page, (ox + x0, oy + y0), [(ox + x1, oy + y1)], steps=20, pause=0.05)
-            wait_for(lambda: live.status()["holding"] == "ball", 5, "the grab to reach the world")
             within = lambda: live.body_positions()["ball"][0] < reach - 0.1  # noqa: E731
-            wait_for(within, 5, f"the ball to come within reach (at {live.body_positions()['ball']})")
-            time.sleep(0.3)
+            # The person watches the ball and stops their hand once it is within reach.
+            drag(page, (ox + x0, oy + y0), [(ox + x1, oy + y1)], steps=20, pause=0.05, until=within)
+            wait_for(lambda: live.status()["holding"] == "ball", 5, "the grab to reach the world")
+            wait_for(within, 10, f"the ball to come within reach (at {live.body_positions()['ball']})")
             page.mouse.up()
             wait_for(lambda: live.status()["holding"] is None, 5, "the release")
             brought = np.array(live.body_positions()["ball"])
-            time.sleep(1.0)  # the robot goes on reaching, now for a ball it can get
+            released_at = live.status()["sim_time"]  # the robot goes on reaching, now for a ball it can get
+            wait_for(lambda: live.status()["sim_time"] > released_at + 1.0, 20, "a second of the robot's reach")
             SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(SCREENSHOT))
 
@@ -136,8 +136,9 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
             pose = rec.poses_at(t)
             gap.append(min(np.linalg.norm(pose[h][0] - pose["ball"][0]) for h in TIPS))
             ball_at.append(pose["ball"][0])
-    touch = int(np.argmin(gap))
-    assert gap[touch] < 0.1, gap[touch]
+    touched = np.flatnonzero(np.array(gap) < 0.1)
+    assert len(touched), min(gap)
+    touch = int(touched[0])  # the first touch (a later one may follow a knock that rolled the ball away)
     assert np.linalg.norm(ball_at[touch] - brought) < 0.05, (ball_at[touch], brought)  # where it was put
     inputs = [m.data for m in inputs]
     kinds = [i["kind"] for i in inputs]
