@@ -17,6 +17,7 @@ from functools import partial
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from fastapi_offline import FastAPIOffline
 
 from server import participant_routes as study_path
 from server.api_routes import router as api_router
@@ -29,6 +30,7 @@ from server.errors import (
     SessionStartError,
     SessionStateError,
 )
+from server.front_routes import router as front_router
 from server.relay import router as viewer_router
 from server.review_routes import router as review_router
 from server.schemas import API_VERSION, clean_errors
@@ -90,7 +92,8 @@ def create_app(
             await asyncio.to_thread(sessions.close_all)
             await asyncio.to_thread(app.state.reviews.close_all)
 
-    app = FastAPI(
+    app = FastAPIOffline(  # /docs and /redoc load Swagger UI and ReDoc from the app (/static/docs), not a CDN
+        static_url="/static/docs",
         title="Dyad Studio",
         version=API_VERSION,
         description="Live human-robot interaction sessions: experimenters run them, participants act in them.",
@@ -103,6 +106,7 @@ def create_app(
     app.include_router(review_router)
     study_path.install(app)  # /study/{study}/...: link, consent, instructions, session, completion
     app.include_router(dashboard_router)  # /dashboard and /api/studies
+    app.include_router(front_router)  # / : the front page
     return app
 
 
