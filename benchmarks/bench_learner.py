@@ -18,12 +18,13 @@ viewer) in the 10 ms of a control step.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import time
 from dataclasses import dataclass, field
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from sim.gl import use_egl
+
+use_egl()  # before anything imports MuJoCo
 
 import numpy as np  # noqa: E402
 

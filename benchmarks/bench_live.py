@@ -40,7 +40,9 @@ import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from sim.gl import use_egl
+
+use_egl()  # before anything imports MuJoCo
 
 TOKEN = "experimenter-token-for-the-live-benchmark"
 EXP = {"Authorization": f"Bearer {TOKEN}"}

@@ -10,13 +10,14 @@ in both, so the ratio is the recording's share of a real tick.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from sim.gl import use_egl
+
+use_egl()  # before anything imports MuJoCo
 
 import numpy as np  # noqa: E402
 

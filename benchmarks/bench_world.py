@@ -22,12 +22,14 @@ from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runnable as `python benchmarks/...`
+
+from sim.gl import use_egl  # noqa: E402
+
+use_egl()  # before MuJoCo is imported
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runnable as `python benchmarks/...`
 
 from sim.cameras import CameraRig  # noqa: E402
 from sim.inputs import Grab  # noqa: E402

@@ -10,6 +10,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from sim.gl import opengl_context
+
 MIN_SIZE, MAX_SIZE = (32, 24), (640, 480)
 
 
@@ -27,7 +29,7 @@ class CameraRig:
     def _make_renderer(self) -> mujoco.Renderer:
         vis = self._model.vis.global_
         vis.offwidth, vis.offheight = self.width, self.height
-        renderer = mujoco.Renderer(self._model, self.height, self.width)
+        renderer = opengl_context(lambda: mujoco.Renderer(self._model, self.height, self.width))
         flags = renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
@@ -62,7 +64,7 @@ def render_view(
     """One frame from a free camera, for overview pictures (docs) rather than the robot's senses."""
     vis = model.vis.global_
     vis.offwidth, vis.offheight = max(vis.offwidth, width), max(vis.offheight, height)
-    with mujoco.Renderer(model, height, width) as renderer:
+    with opengl_context(lambda: mujoco.Renderer(model, height, width)) as renderer:
         cam = mujoco.MjvCamera()
         cam.lookat[:] = lookat
         cam.distance, cam.azimuth, cam.elevation = distance, azimuth, elevation
