@@ -1,9 +1,15 @@
-"""The `dyad` command line. Subcommands import what they need when they run, so `dyad --help` is instant."""
+"""The `dyad` command line. Subcommands import what they need when they run, so `dyad --help` is instant.
+
+Errors take one path (`main`): a known error (server/cli_errors.py) prints `dyad <cmd>: <message>` as one
+line on stderr and exits 2, as a bad argument does; SIGINT and SIGTERM end `serve` and `review` quietly.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+
+QUIET_ON_INTERRUPT = ("serve", "review")  # servers: Ctrl-C is how they are meant to stop
 
 
 def _worlds(args: argparse.Namespace) -> int:
@@ -16,8 +22,13 @@ def _worlds(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from server.cli_errors import CliError
     from sim.demo import run_demo
+    from sim.gl import check_rendering
 
+    if args.seed < 0:
+        raise CliError(f"--seed must be an integer >= 0 (numpy SeedSequence entropy), not {args.seed}")
+    check_rendering()  # before the pictures' folder is made
     return run_demo(args.out, seed=args.seed)
 
 
@@ -32,14 +43,9 @@ def _protocols(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from studies.errors import StudiesError
     from studies.runner import run_protocol
 
-    try:
-        summary = run_protocol(args.protocol, args.seed, args.out, args.participants, progress=not args.quiet)
-    except StudiesError as exc:
-        print(f"dyad run: {exc}", file=sys.stderr)
-        return 2
+    summary = run_protocol(args.protocol, args.seed, args.out, args.participants, progress=not args.quiet)
     print(f"{summary['protocol']}: {summary['participants']} participants; summary in {args.out}/summary.json")
     return 0
 
@@ -47,21 +53,16 @@ def _run(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from studies.errors import StudiesError
+    from server.cli_errors import CliError
     from studies.report import build_report, default_out
 
     source, study = Path(args.source), args.study
     if not source.is_dir():  # not a folder: a study of the studio's data folder, by id or name
         if not Path("data/dyad.db").is_file():
-            print(f"dyad report: {args.source} is not a folder, and there is no ./data/dyad.db", file=sys.stderr)
-            return 2
+            raise CliError(f"{args.source} is not a folder, and there is no ./data/dyad.db to find it in as a study")
         source, study = Path("data"), args.study or args.source
-    try:
-        out = Path(args.out) if args.out else default_out(source, study)
-        page = build_report(source, out, study=study, fmt=args.format)
-    except StudiesError as exc:
-        print(f"dyad report: {exc}", file=sys.stderr)
-        return 2
+    out = Path(args.out) if args.out else default_out(source, study)
+    page = build_report(source, out, study=study, fmt=args.format)
     print(f"report: {page}")
     return 0
 
@@ -86,18 +87,30 @@ def _review(args: argparse.Namespace) -> int:
 
 
 def _resim(args: argparse.Namespace) -> int:
-    from studies.errors import StudiesError
     from studies.resimulate import resimulate_main
 
+    return resimulate_main(args.file, args.out, args.config, args.protocol)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a bad argument said in one line like every other error: `dyad run: ... (see ...)`."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: {message} (see `{self.prog} --help`)\n")
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
     try:
-        return resimulate_main(args.file, args.out, args.config, args.protocol)
-    except StudiesError as exc:
-        print(f"dyad resim: {exc}", file=sys.stderr)
-        return 2
+        return version("dyad-studio")
+    except PackageNotFoundError:  # run from a checkout that was not installed
+        return "unknown (not installed)"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="dyad", description="Dyad Studio: people teach and help learning robots.")
+    parser = _Parser(prog="dyad", description="Dyad Studio: people teach and help learning robots.")
+    parser.add_argument("--version", action="version", version=f"dyad {_version()}", help="print the version")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("serve", help="run the studio: the API, live sessions and the participants' viewer")
     p.add_argument("--host", default=None, help="default 127.0.0.1 (DYAD_HOST)")
@@ -108,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_worlds)
     p = sub.add_parser("demo", help="run every scenario with a simulated person and save pictures of it")
     p.add_argument("--out", default="data/demo", help="folder for the pictures (default: data/demo)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of each scenario's reset (default: 0)")
     p.set_defaults(func=_demo)
     p = sub.add_parser("run", help="run a protocol headless with simulated participants")
     p.add_argument("protocol", help="a protocol name (see `dyad protocols`) or a .toml file")
@@ -127,8 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_protocols)
     p = sub.add_parser("review", help="serve a recorded session (.mcap) for review and print its URL")
     p.add_argument("file", help="the session's MCAP file")
-    p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, default=8010)
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default: 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8010, help="port to listen on, 0..65535 (default: 8010)")
     p.add_argument("--salvage", action="store_true", help="repair a file cut off by a crash first (in place)")
     p.add_argument("--export", default=None, metavar="PAGE.html", help="write a self-contained playback page")
     p.add_argument("--start", type=float, default=None, help="with --export: from this time [s]")
@@ -147,8 +160,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from server.cli_errors import EXIT_USAGE, message
+
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:  # Ctrl-C before a server's own handlers, or during a run
+        if args.command in QUIET_ON_INTERRUPT:
+            print("stopped", file=sys.stderr)
+            return 0
+        print(f"dyad {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        text = message(exc)
+        if text is None:  # not a known error: a bug, whose traceback is wanted
+            raise
+        print(f"dyad {args.command}: {text}", file=sys.stderr)
+        return EXIT_USAGE
 
 
 if __name__ == "__main__":

@@ -71,36 +71,36 @@ def build_review_app(path: Path, token: str, reviewer: str = "reviewer"):
 
 
 def review_main(file: str, host: str = "127.0.0.1", port: int = 8010, salvage: bool = False) -> int:
+    """Serve `file` for review until SIGINT or SIGTERM; 2 (and one line on stderr) when it cannot."""
     import uvicorn
 
-    from server.serve import uvicorn_config
+    from server.cli_errors import CliError, report
+    from server.serve import check_port, run_server, uvicorn_config
     from server.settings import Settings
     from studies.recording.errors import RecordingError
-    from studies.recording.salvage import is_finished
+    from studies.recording.salvage import is_finished, is_mcap, not_mcap_message
     from studies.recording.salvage import salvage as salvage_file
 
     path = Path(file)
-    if not path.is_file():
-        print(f"dyad review: no such file {path}", file=sys.stderr)
-        return 2
     try:
+        if not path.is_file():
+            raise CliError(f"no such file {path}; give a recorded session's .mcap file")
+        check_port(host, port)  # before a salvage rewrites the file
         if not is_finished(path):
+            if not is_mcap(path):
+                raise CliError(not_mcap_message(path))
             if not salvage:
-                print(f"dyad review: {path} was cut off (a crash?); rerun with --salvage to repair it in place",
-                      file=sys.stderr)  # fmt: skip
-                return 2
-            report = salvage_file(path)
-            print(f"salvaged {report.messages_recovered} messages (up to {report.last_time} s)")
+                raise CliError(f"{path} was cut off (a crash?); rerun with --salvage to repair it in place")
+            done = salvage_file(path)
+            print(f"salvaged {done.messages_recovered} messages (up to {done.last_time} s)")
         token = secrets.token_urlsafe(24)
         app, key = build_review_app(path, token)
-    except RecordingError as exc:
-        print(f"dyad review: {exc}", file=sys.stderr)
-        return 2
+    except (CliError, RecordingError) as exc:
+        return report("review", exc)
     settings = Settings(host=host, port=port, data_dir=path.parent)
     print(f"Reviewing {path.name}:\n  http://{host}:{port}/review/{key}?token={token}\n(Ctrl-C to stop)", flush=True)
-    server = uvicorn.Server(uvicorn_config(app, settings, log_level="warning"))
     try:
-        server.run()
+        run_server(uvicorn.Server(uvicorn_config(app, settings, log_level="warning")))
     finally:
         app.state.reviews.close_all()
         if app.state.review_db is not None:
@@ -110,16 +110,18 @@ def review_main(file: str, host: str = "127.0.0.1", port: int = 8010, salvage: b
 
 def export_main(file: str, page: str, start: float | None, end: float | None, fps: float) -> int:
     """`dyad review FILE --export PAGE.html [--start S --end E --fps F]`: the playback page, no server."""
+    from server.cli_errors import CliError, report
     from server.review_export import export_html
     from studies.recording.errors import RecordingError
     from studies.review_index import TimelineIndex
 
     try:
+        if not Path(file).is_file():
+            raise CliError(f"no such file {file}; give a recorded session's .mcap file")
         with TimelineIndex.open(file) as index:
             html = export_html(index, start, end, fps)
-    except (RecordingError, ValueError, OSError) as exc:
-        print(f"dyad review: {exc}", file=sys.stderr)
-        return 2
+    except (CliError, RecordingError, ValueError, OSError) as exc:
+        return report("review", exc)
     Path(page).write_text(html, encoding="utf-8")
     print(f"{page}: {len(html) / 1e6:.1f} MB")
     return 0

@@ -5,13 +5,22 @@ the person hands the can over by dragging it and can show the white card; the pa
 round ("Start the round"), so nothing is over before the link is opened. It is recorded and written to
 the database like any study session. Prints the experimenter token and the demo's participant link.
 Tokens in URLs are masked in the access log.
+
+The port is checked before anything is created (`check_port`): a port in use fails at once, leaving the
+data folder untouched. SIGINT (Ctrl-C) and SIGTERM stop the server gracefully (uvicorn closes the app,
+whose shutdown stops every session and closes the database) and `serve` returns quietly (`run_server`).
 """
 
 from __future__ import annotations
 
+import errno
 import logging
 import re
+import signal
+import socket
+import threading
 
+from server.cli_errors import CliError
 from server.settings import Settings, get_settings
 
 DEMO_PROTOCOL = "demo"
@@ -65,12 +74,58 @@ def uvicorn_config(app, settings: Settings, **overrides):
     return config
 
 
+def check_port(host: str, port: int, option: str = "--port") -> None:
+    """Raise `CliError` unless this process can listen on (host, port), bound as uvicorn binds it."""
+    if not 0 <= port <= 65535:
+        raise CliError(f"{option} must be 0..65535, not {port}")
+    if port == 0:  # any free port
+        return
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    try:
+        with socket.socket(family, socket.SOCK_STREAM) as sock:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            sock.bind((host, port))
+    except OSError as exc:
+        if exc.errno == errno.EADDRINUSE:
+            raise CliError(f"port {port} on {host} is in use; stop what holds it or choose another {option}") from None
+        why = exc.strerror or str(exc)
+        raise CliError(f"cannot listen on {host}:{port} ({why}); choose another --host or {option}") from None
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def run_server(server) -> None:
+    """`server.run()` (a uvicorn.Server) until SIGINT or SIGTERM, then return quietly.
+
+    uvicorn catches both signals, shuts the app down gracefully and then raises the signal again; here
+    either one becomes a KeyboardInterrupt that ends `run()` and is swallowed (exit status 0, no traceback),
+    also when it comes before uvicorn's handlers are in place."""
+    if threading.current_thread() is not threading.main_thread():  # signals belong to the main thread
+        server.run()
+        return
+    previous = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        server.run()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def serve(settings: Settings | None = None, demo_protocol: str | None = DEMO_PROTOCOL) -> None:
-    """Run the studio until interrupted (Ctrl-C stops every session cleanly)."""
+    """Run the studio until SIGINT (Ctrl-C) or SIGTERM, which stop every session cleanly."""
     import uvicorn
+
+    settings = settings or get_settings()
+    check_port(settings.host, settings.port)  # before the app, the printed links and the demo session
+    from sim.gl import check_rendering
+
+    check_rendering()  # the live sessions' cameras: no OpenGL backend fails here, with its fix
 
     from server.app import create_app
 
-    settings = settings or get_settings()
     app = create_app(settings, demo_protocol=demo_protocol, on_ready=lambda a: announce(a, settings))
-    uvicorn.Server(uvicorn_config(app, settings)).run()
+    run_server(uvicorn.Server(uvicorn_config(app, settings)))

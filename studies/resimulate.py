@@ -263,6 +263,8 @@ def resimulate_main(file: str, out: str, config: str | None, protocol: str | Non
             raise StudiesError("--config must be a JSON object of learner config keys")
     if not Path(file).is_file():
         raise StudiesError(f"no such recording {file}")
+    if Path(out).resolve() == Path(file).resolve():
+        raise StudiesError(f"--out {out} is the recording itself; give the re-run a file of its own")
     report = resimulate(file, out, overrides, protocol)
     print(json.dumps(report.to_dict(), indent=2))
     if not overrides and not report.identical:

@@ -20,6 +20,7 @@ import zstandard
 from mcap.reader import make_reader
 
 from studies.recording.errors import RecordingError
+from studies.recording.salvage import unreadable_message
 
 _OP_MESSAGE = 0x05
 _OP_CHUNK = 0x06
@@ -67,10 +68,10 @@ class ChunkFile:
             summary = make_reader(self._file).get_summary()
         except Exception as exc:  # the mcap reader raises several types for a torn or foreign file
             self._file.close()
-            raise RecordingError(f"{self.path} is not a finished MCAP ({exc}); salvage() it first") from exc
+            raise RecordingError(unreadable_message(self.path, exc)) from exc
         if summary is None or not summary.chunk_indexes:
             self._file.close()
-            raise RecordingError(f"{self.path} has no summary or chunk index; salvage() it first")
+            raise RecordingError(unreadable_message(self.path, "no summary or chunk index"))
         self.summary = summary
         self.chunk_indexes = sorted(summary.chunk_indexes, key=lambda c: (c.message_start_time, c.chunk_start_offset))
         self.topic_of = {cid: c.topic for cid, c in summary.channels.items()}

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import os
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -19,6 +20,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from sim.gl import check_rendering
 from sim.world import World, WorldConfig
 from studies.checkpoint import Checkpoint
 from studies.clock import FastClock
@@ -37,12 +39,25 @@ from studies.summary import build_summary
 
 
 def resolve_protocol(name_or_path: str) -> Protocol:
+    """A protocol by name (`dyad protocols`), or from its file: a reference ending in .toml or holding a
+    path separator is a file."""
     path = Path(name_or_path)
-    if path.suffix == ".toml" and path.exists():
+    if path.suffix == ".toml" or "/" in name_or_path or os.sep in name_or_path:
+        if not path.is_file():
+            raise StudiesError(
+                f"protocol file {name_or_path} does not exist; give an existing .toml file or a protocol name: "
+                f"{', '.join(sorted(list_protocols()))}"
+            )
         return load_protocol(path)
     if name_or_path not in list_protocols():
         raise StudiesError(f"unknown protocol {name_or_path!r}; protocols: {sorted(list_protocols())}")
     return load_named(name_or_path)
+
+
+def check_seed(seed: object) -> None:
+    """Refuse a seed numpy's SeedSequence cannot take, before anything is written."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise StudiesError(f"--seed must be an integer >= 0 (numpy SeedSequence entropy), not {seed!r}")
 
 
 def recover_interrupted(db, out: Path) -> list[dict[str, Any]]:
@@ -70,6 +85,14 @@ def run_protocol(
 ) -> dict[str, Any]:
     protocol = resolve_protocol(protocol_ref)
     seed = protocol.seed if seed is None else seed
+    check_seed(seed)  # the arguments, then rendering, before anything is written
+    schedule = compile_schedule(protocol, seed)
+    if participants is not None and not 1 <= participants <= len(schedule.participants):
+        n = len(schedule.participants)
+        raise StudiesError(f"--participants must be 1..{n} for protocol {protocol.name!r}, not {participants}")
+    world_config = world_config or world_config_for(protocol)
+    if world_config.render_cameras:
+        check_rendering()  # no OpenGL backend
     out = Path(out)
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     db = open_database(f"sqlite:///{(out / 'dyad.db').resolve()}")
@@ -80,17 +103,14 @@ def run_protocol(
                 f"recovered interrupted session {r['session']}: {r['messages']} messages in {r['mcap']}",
                 file=sys.stderr,
             )
-        schedule = compile_schedule(protocol, seed)
         plan = schedule.participants
         if participants is not None:
-            if not 1 <= participants <= len(plan):
-                raise StudiesError(f"--participants must be 1..{len(plan)} for protocol {protocol.name!r}")
             plan = plan[:participants]
         run_index = len(db.sessions_with_status("completed")) + len(db.sessions_with_status("recovered"))
         study = db.create_study(
             f"{protocol.name}-seed{seed}-run{run_index}", protocol.name, protocol.hash, protocol.version
         )
-        world = World(world_config or world_config_for(protocol))
+        world = World(world_config)
         model_hash = None
         results: dict[str, list[EpisodeResult]] = {}
         run: dict[str, Any] = {"world": world, "learners": {}, "participants": {}, "out": out}

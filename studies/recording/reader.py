@@ -16,6 +16,7 @@ from mcap.reader import SeekingReader, make_reader
 
 from studies.recording import channels as ch
 from studies.recording.errors import RecordingError
+from studies.recording.salvage import unreadable_message
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,10 +149,10 @@ class SessionReader:
             summary = self._reader.get_summary() if isinstance(self._reader, SeekingReader) else None
         except (McapError, ValueError, struct.error) as exc:
             self._file.close()
-            raise RecordingError(f"{self.path} is not a finished MCAP ({exc}); salvage() it first") from exc
+            raise RecordingError(unreadable_message(self.path, exc)) from exc
         if summary is None or not summary.chunk_indexes:
             self._file.close()
-            raise RecordingError(f"{self.path} has no summary or chunk index; salvage() it first")
+            raise RecordingError(unreadable_message(self.path, "no summary or chunk index"))
         self._summary = summary
         self._poses: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
 

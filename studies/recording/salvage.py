@@ -23,6 +23,7 @@ from studies.recording.errors import RecordingError
 # What a torn tail can raise while being parsed: short reads, absurd lengths, bad CRCs (ValueError),
 # truncated integers, undecompressible chunks.
 _TORN = (McapError, ValueError, struct.error, EOFError, zstandard.ZstdError)
+MCAP_MAGIC = b"\x89MCAP0\r\n"  # the first 8 bytes of every MCAP file, cut off or not
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,26 @@ class SalvageReport:
     messages_recovered: int
     last_time: float | None
     was_truncated: bool
+
+
+def is_mcap(path: str | os.PathLike) -> bool:
+    """Whether the file begins with MCAP's magic bytes: a recording, finished or cut off by a crash."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+    except OSError:
+        return False
+
+
+def not_mcap_message(path: str | os.PathLike) -> str:
+    return f"{path} is not an MCAP recording (it does not begin with MCAP's magic bytes); give a session's .mcap file"
+
+
+def unreadable_message(path: str | os.PathLike, problem: object) -> str:
+    """Why the indexed reader refused `path`, in a user's words: not a recording at all, or one cut off."""
+    if not is_mcap(path):
+        return not_mcap_message(path)
+    return f"{path} was cut off (a crash?): {problem}; repair it in place with `dyad review {path} --salvage`"
 
 
 def is_finished(path: str | os.PathLike) -> bool:
