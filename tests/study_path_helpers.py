@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import re
-import time
 from pathlib import Path
 
 from fastapi.testclient import TestClient
+from waiting import wait_for  # noqa: F401 (used here and re-exported)
 
 from server.app import create_app
 from server.settings import Settings
@@ -26,16 +26,6 @@ def settings(data: Path, port: int, **more) -> Settings:
 
 def studio(data: Path, port: int, **more) -> TestClient:
     return TestClient(create_app(settings(data, port, **more)))
-
-
-def wait_for(predicate, timeout: float = 10.0, what: str = "condition"):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.03)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def consent_fields(page: str) -> dict:

@@ -46,7 +46,7 @@ pytestmark = BROWSER_MARKS
 @pytest.fixture(scope="module")
 def studio():
     with serve_studio(
-        experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), protocol_dir=PROTOCOLS, viser_port_start=8740
+        experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), protocol_dir=PROTOCOLS, viser_port_start=0
     ) as served:
         yield served
 

@@ -28,7 +28,7 @@ pytestmark = BROWSER_MARKS
 @pytest.fixture(scope="module")
 def studio():
     """(base URL, app) of a real uvicorn serving the studio; stopped when the module ends."""
-    with serve_studio(experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), viser_port_start=8720) as served:
+    with serve_studio(experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), viser_port_start=0) as served:
         yield served
 
 

@@ -28,7 +28,7 @@ def studio():
 
     data = Path(tempfile.mkdtemp())
     run_protocol("demo", 0, data, participants=1, progress=False)  # session 1 of data/dyad.db
-    with serve_studio(experimenter_token=TOKEN, data_dir=data, viser_port_start=8760) as served:
+    with serve_studio(experimenter_token=TOKEN, data_dir=data, viser_port_start=0) as served:
         yield served
 
 

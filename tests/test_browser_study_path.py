@@ -26,7 +26,7 @@ pytestmark = BROWSER_MARKS
 @pytest.fixture(scope="module")
 def studio():
     with serve_studio(
-        experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), viser_port_start=8950, protocol_dir=PROTOCOLS
+        experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), viser_port_start=0, protocol_dir=PROTOCOLS
     ) as served:
         yield served
 

@@ -114,7 +114,7 @@ def test_a_live_studio_session_re_simulates_exactly(tmp_path):
 
     token = "experimenter-token-for-the-live-resim-test"
     exp = {"Authorization": f"Bearer {token}"}
-    app = create_app(Settings(experimenter_token=token, data_dir=tmp_path, viser_port_start=9100))
+    app = create_app(Settings(experimenter_token=token, data_dir=tmp_path, viser_port_start=0))
     with TestClient(app) as c:
         r = c.post("/api/sessions", json={"protocol": "demo", "participant": 0, "start": True}, headers=exp)
         assert r.status_code == 201, r.text

@@ -39,7 +39,7 @@ def studio(tmp_path_factory):
     crashed = db.create_session(db.add_participant(study.id, "P01", "training").id, 0, "0" * 64)
     db.update_session_status(crashed.id, "running", mcap_path=str(torn))
     db.close()
-    app = create_app(Settings(experimenter_token=TOKEN, data_dir=data, protocol_dir=protocols, viser_port_start=8740))
+    app = create_app(Settings(experimenter_token=TOKEN, data_dir=data, protocol_dir=protocols, viser_port_start=0))
     with TestClient(app) as client:
         yield client, app, data
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 import base64
 import json
 import tempfile
-import time
 
 import pytest
 import schemathesis
@@ -17,6 +16,7 @@ from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, settings
 from starlette.testclient import WebSocketDenialResponse
 from starlette.websockets import WebSocketDisconnect
+from waiting import wait_for
 
 from server.app import create_app
 from server.settings import Settings
@@ -29,7 +29,7 @@ EXP = {"Authorization": f"Bearer {TOKEN}"}
 # lifespan, entered by the `client` fixture, does). Routes the fuzzer reaches may open the database, so the
 # data folder is a fresh temporary one, never the working directory.
 DATA_DIR = tempfile.mkdtemp(prefix="dyad-api-tests-")
-APP = create_app(Settings(experimenter_token=TOKEN, data_dir=DATA_DIR, viser_port_start=8610, max_live_sessions=3))
+APP = create_app(Settings(experimenter_token=TOKEN, data_dir=DATA_DIR, viser_port_start=0, max_live_sessions=3))
 
 
 @pytest.fixture(scope="module")
@@ -68,16 +68,6 @@ def denial(client, url: str, **kwargs) -> int:
     with pytest.raises(WebSocketDenialResponse) as denied, client.websocket_connect(url, **kwargs):
         pass
     return denied.value.status_code
-
-
-def wait_for(predicate, timeout: float = 5.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError("condition not met in time")
 
 
 # -- health and auth ---------------------------------------------------------------------------------

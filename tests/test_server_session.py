@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from waiting import wait_for
 
 from server.errors import SessionStartError, SessionStateError
 from server.input_queue import InputQueue
@@ -62,18 +63,9 @@ def katana_world(render: bool = True):
     return make
 
 
-def wait_for(predicate, timeout: float = 5.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(0.02)
-    raise AssertionError("condition not met in time")
-
-
 @pytest.fixture
 def live():
-    s = LiveSession(katana_world(), name="test", viewer_port=8660).open()
+    s = LiveSession(katana_world(), name="test", viewer_port=0).open()
     yield s
     s.stop()
     assert s.state == "stopped"
@@ -144,7 +136,7 @@ def test_a_failing_world_factory_is_reported():
     def broken():
         raise RuntimeError("no such robot")
 
-    s = LiveSession(broken, name="broken", viewer_port=8670)
+    s = LiveSession(broken, name="broken", viewer_port=0)
     with pytest.raises(SessionStartError, match="no such robot"):
         s.open()
     assert s.state == "failed"
@@ -154,7 +146,7 @@ def test_a_crashing_step_fails_the_session_not_the_process():
     def bad_step(world, inputs):
         raise ZeroDivisionError("boom")
 
-    s = LiveSession(katana_world(render=False), bad_step, name="crash", viewer_port=8680).open()
+    s = LiveSession(katana_world(render=False), bad_step, name="crash", viewer_port=0).open()
     s.start()
     wait_for(lambda: s.state == "failed")
     assert "boom" in s.status()["error"]

@@ -15,6 +15,7 @@ import msgspec
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from waiting import wait_for
 
 from server.app import create_app
 from server.settings import Settings
@@ -80,7 +81,7 @@ def data(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def app(data):
-    settings = Settings(experimenter_token=TOKEN, data_dir=data, protocol_dir=data / "protocols", viser_port_start=8760)
+    settings = Settings(experimenter_token=TOKEN, data_dir=data, protocol_dir=data / "protocols", viser_port_start=0)
     return create_app(settings)
 
 
@@ -88,16 +89,6 @@ def app(data):
 def client(app):
     with TestClient(app) as c:
         yield c
-
-
-def wait_for(predicate, timeout: float = 5.0, what: str = "condition"):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.02)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def status(client, sid: str) -> dict:
@@ -320,7 +311,7 @@ def test_an_experimenter_watches_through_the_relay_but_cannot_drive(client, app)
 
 
 def test_the_served_demo_is_a_paced_study_session_of_the_demo_protocol(tmp_path):
-    settings = Settings(experimenter_token=TOKEN, data_dir=tmp_path, viser_port_start=8790)
+    settings = Settings(experimenter_token=TOKEN, data_dir=tmp_path, viser_port_start=0)
     with TestClient(create_app(settings, demo_protocol="demo")) as c:
         entry, token = c.app.state.demo
         assert entry.protocol == "demo" and entry.participant == "P01"

@@ -63,7 +63,7 @@ def katana_viewer():
     world = World(WorldConfig(render_cameras=False))
     world.reset("katana_pick_place", 0)
     events = []
-    viewer = SceneViewer(describe(world), events.append, port=8690)
+    viewer = SceneViewer(describe(world), events.append, port=0)
     yield world, viewer, events
     viewer.close()
     world.close()

@@ -26,7 +26,7 @@ SERVER = textwrap.dedent(
     from server.serve import uvicorn_config
     from server.settings import Settings
     s = Settings(experimenter_token=sys.argv[1], data_dir=sys.argv[2], port=int(sys.argv[3]),
-                 protocol_dir=sys.argv[4], viser_port_start=8980, study_requests_per_minute=100000)
+                 protocol_dir=sys.argv[4], viser_port_start=0, study_requests_per_minute=100000)
     uvicorn.Server(uvicorn_config(create_app(s), s, log_level="warning")).run()
     """
 )
