@@ -174,7 +174,7 @@ def test_a_file_that_is_not_a_finished_recording_is_refused_with_a_clear_error(t
 
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"not an mcap file at all")
-    with pytest.raises(RecordingError, match="salvage"):
+    with pytest.raises(RecordingError, match="not an MCAP recording"):  # not one cut off: nothing to salvage
         TimelineIndex.open(bad)
 
 
