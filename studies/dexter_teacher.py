@@ -21,12 +21,16 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from sim.inputs import Drag, Grab, HumanInput, Presence, Release
-from studies.participant import PersonView
-from studies.schedule import ScheduledEpisode
+from studies.hand_motions import line
+
+if TYPE_CHECKING:
+    from studies.participant import PersonView
+    from studies.schedule import ScheduledEpisode
 
 HANDS = ("left_hand_palm", "right_hand_palm")
 AWAY = np.array([-0.45, 1.05, 0.35])  # behind the robot's left shoulder, low: out of every head view [m]
@@ -85,9 +89,8 @@ class DexterTeacher:
         yield [Grab("ball", tuple(start), tuple(start))]
         here = start
         for p in points:
-            n = max(2, int(np.linalg.norm(p - here) / (speed * self.dt)))
-            for s in np.linspace(0.0, 1.0, n)[1:]:
-                yield [Drag(tuple(here + (p - here) * s))]
+            for q in line(here, p, speed, self.dt):
+                yield [Drag(tuple(q))]
             here = p
 
     def _clear(self, view: PersonView) -> Iterator[list[HumanInput]]:

@@ -25,14 +25,18 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sim.inputs import Drag, Grab, HumanInput, Release
 from studies.errors import StudiesError
-from studies.participant import PersonView
-from studies.schedule import ScheduledEpisode
+from studies.hand_motions import line
+from studies.helper import Helper
+
+if TYPE_CHECKING:
+    from studies.participant import PersonView
+    from studies.schedule import ScheduledEpisode
 
 GESTURE_PROFILES = ("naive", "knowledgeable", "robot_experienced", "bored_tester")
 SPEED = 0.5  # [m/s] of a hand carrying an object
@@ -81,11 +85,7 @@ def path(start: np.ndarray, goal: np.ndarray, dt: float, lift: float = 0.12) -> 
     """Hand positions: lift, carry over the goal, set down at the goal's height."""
     up = start + [0.0, 0.0, lift]
     over = np.array([goal[0], goal[1], max(up[2], goal[2] + lift)])
-    out = []
-    for a, b in ((start, up), (up, over), (over, goal)):
-        n = max(2, int(np.linalg.norm(b - a) / (SPEED * dt)))
-        out += [a + (b - a) * s for s in np.linspace(0.0, 1.0, n)[1:]]
-    return out
+    return [p for a, b in ((start, up), (up, over), (over, goal)) for p in line(a, b, SPEED, dt)]
 
 
 class GestureParticipant:
@@ -299,13 +299,11 @@ class GestureParticipant:
 
 class NaivePerson:
     """The `naive` profile: seed 000's naive helper where the phase gives gesture numbers
-    (`participants.naive`), else the demo study's hand-over helper (studies.simulated.Helper)."""
+    (`participants.naive`), else the demo study's hand-over helper (studies.helper.Helper)."""
 
     profile = "naive"
 
     def __init__(self, code: str, rng: np.random.Generator, dt: float = 0.01):
-        from studies.simulated import Helper
-
         self.code = code
         self._helper, self._gestures = Helper(code, rng, dt), GestureParticipant(code, rng, dt, "naive")
         self._active: Any = self._helper

@@ -19,15 +19,18 @@ The teacher sees what a person sees (PersonView): the cans, the gripper, the wri
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from sim.inputs import Drag, Grab, HideCard, HumanInput, Press, Release, ShowCard
 from sim.scenarios import CAN_HALF_HEIGHT, CAN_STORAGE, KATANA_TABLE_TOP
-from studies.participant import PersonView
-from studies.schedule import ScheduledEpisode
-from studies.simulated import CARRY_SPEED, LIFT, carry_path
+from studies.hand_motions import CARRY_SPEED, LIFT, carry_path, line
+
+if TYPE_CHECKING:
+    from studies.participant import PersonView
+    from studies.schedule import ScheduledEpisode
 
 WRIST = "katana_link5"
 TOOL = 0.166  # TCP beyond the wrist along the gripper axis [m]
@@ -64,12 +67,6 @@ def _axis(quat) -> np.ndarray:
     R = np.zeros(9)
     mujoco.mju_quat2Mat(R, np.asarray(quat, dtype=float))
     return R.reshape(3, 3)[:, 2]
-
-
-def _line(a: np.ndarray, b: np.ndarray, speed: float, dt: float) -> list[np.ndarray]:
-    """Hand positions from a to b (a excluded) at `speed` [m/s]."""
-    n = max(2, int(np.linalg.norm(b - a) / (speed * dt)))
-    return [a + (b - a) * s for s in np.linspace(0.0, 1.0, n)[1:]]
 
 
 def _yaw(xy) -> float:
@@ -151,7 +148,7 @@ class KinestheticTeacher:
         upright = (1.0, 0.0, 0.0, 0.0)
         yield [Grab(can, tuple(start), tuple(start), upright)]
         if approach is None:
-            path = _line(start, lifted, CARRY_SPEED, self.dt) + carry_path(lifted, goal, self.dt)
+            path = line(start, lifted, CARRY_SPEED, self.dt) + carry_path(lifted, goal, self.dt)
         else:
             up, front = lifted + [0.0, 0.0, LIFT], goal + approach
             above_front = np.array([front[0], front[1], up[2]])
@@ -160,7 +157,7 @@ class KinestheticTeacher:
                 (front, goal + [0.0, 0.0, approach[2]], SLIDE_SPEED),
                 (goal + [0.0, 0.0, approach[2]], goal, SLIDE_SPEED),
             )
-            path = [p for a, b, v in legs for p in _line(a, b, v, self.dt)]
+            path = [p for a, b, v in legs for p in line(a, b, v, self.dt)]
         for p in path:
             if view.robot_status.startswith("taking the"):
                 break  # the robot has taken it from the hand: let go
@@ -283,7 +280,7 @@ class KinestheticTeacher:
         tcp = view.body_position(WRIST) + view.body_axes(WRIST)[:, 2] * TOOL
         goal = np.array([tcp[0], tcp[1], pos[2] + SLIDE_HEIGHT])
         yield [Grab(can, tuple(pos), tuple(pos), (1.0, 0.0, 0.0, 0.0))]
-        for p in _line(pos + [0.0, 0.0, SLIDE_HEIGHT], goal, SLIDE_SPEED / 2, self.dt):
+        for p in line(pos + [0.0, 0.0, SLIDE_HEIGHT], goal, SLIDE_SPEED / 2, self.dt):
             if view.robot_status.startswith("taking the"):
                 break
             yield [Drag(tuple(p), (1.0, 0.0, 0.0, 0.0))]
