@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from learning.learner import Learner
 from learning.scripted import ScriptedLearner
 from studies.errors import StudiesError
-from studies.protocol import Protocol
+
+if TYPE_CHECKING:  # protocol validation reads LEARNERS: this module imports no protocol module back
+    from studies.protocol import Protocol
 
 
 def _scripted(protocol: Protocol, rng: np.random.Generator) -> Learner:

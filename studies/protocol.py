@@ -7,16 +7,16 @@ Format 1 is the same without `[world]`; both load.
     name = "demo"                   # [a-z0-9][a-z0-9_-]*, must equal the file stem
     version = "1.0"                 # string, the researcher's version of this protocol
     description* = ""  notes* = ""  # notes: readings of ambiguous seeds, kept beside the numbers
-    robot = "katana"                # ROBOTS
-    scenario = "katana_pick_place"  # SCENARIOS, must belong to `robot`
+    robot = "katana"                # sim.robots.ROBOTS
+    scenario = "katana_pick_place"  # sim.scenarios.SCENARIOS, must belong to `robot`
     seed = 0                        # integer >= 0; the CLI may override it
     [world]*        camera* = {width, height} [px], image_hz* (0 < Hz <= 100): the robot's camera images
                     (studies/protocol_world.py; format 2 only; a key left out is the world's default)
-    [learner]       kind (LEARNER_KINDS), carry_across_participants (bool), config* (free table)
+    [learner]       kind (studies.learners.LEARNERS), carry_across_participants (bool), config* (free table)
     [participants]  kind (PARTICIPANT_KINDS), training, test (int >= 0, sum >= 1), groups* (unique
                     strings), counterbalance* (COUNTERBALANCE, default "none"), counterbalance_phases*
-                    (bool, default false), [[participants.profiles]] name, weight > 0 (required for
-                    simulated participants, forbidden for real ones)
+                    (bool, default false), [[participants.profiles]] name (studies.simulated.PROFILES),
+                    weight > 0 (required for simulated participants, forbidden for real ones)
     [consent]       version (string), text (string)
     [instructions]  text (string)
     [review]*       codes* (unique non-empty strings): the codes reviewers give intervals of a recorded
@@ -30,7 +30,10 @@ Format 1 is the same without `[world]`; both load.
                     yaw [rad], yaw defaults to 0.
 
 Unknown keys, wrong types, values out of range and unknown enum values raise `ProtocolError` naming the
-file, the key path and what is allowed. Free tables may hold anything TOML has except dates and times.
+file, the key path and what is allowed. Robots, scenarios, learners and profiles are checked against their
+registries, each defined once where its entries are built; they are imported when a file is validated,
+not with this module (the profiles load the simulated participants, and MuJoCo with them). Free tables
+may hold anything TOML has except dates and times.
 The hash is a sha256 over `Protocol.to_dict()` dumped as sorted JSON: whitespace, comments and spelling
 (`60` or `60.0`, omitted defaults) leave it alone; any change of value changes it.
 """
@@ -54,13 +57,6 @@ from studies.protocol_table import REQUIRED, Table
 from studies.protocol_world import WORLD_KEYS, WorldSpec, parse_world
 
 FORMAT_VERSIONS = (1, 2)  # 2 adds the optional [world] section
-ROBOTS = ("dexter", "katana")
-SCENARIOS: dict[str, str] = {  # scenario -> robot it runs on
-    "dexter_table": "dexter",
-    "dexter_gestures": "dexter",
-    "katana_pick_place": "katana",
-}
-LEARNER_KINDS = ("scripted", "control_basis", "prospective", "cognitive_map")
 PARTICIPANT_KINDS = ("simulated", "real")
 PARTICIPANT_ROLES = ("training", "test")
 PHASE_ROLES = ("training", "test", "all")
@@ -275,6 +271,7 @@ def load_named(name: str, directory: str | Path | None = None) -> Protocol:
 
 # --- validation -------------------------------------------------------------------------------------
 
+
 def _axis(t: Table, key: str, distribution: str, required: bool) -> tuple[float, float]:
     default = REQUIRED if required else (0.0 if distribution == "fixed" else [0.0, 0.0])
     if distribution == "fixed":
@@ -343,15 +340,18 @@ def _unique(t: Table, key: str, values: list[Any]) -> tuple[str, ...]:
     return tuple(values)
 
 
+def _profile(t: Table) -> ProfileWeight:
+    from studies.simulated import PROFILES  # the profile registry (it loads the participants, MuJoCo with them)
+
+    return ProfileWeight(t.string("name", choices=PROFILES), t.number("weight", positive=True))
+
+
 def _participants(t: Table) -> ParticipantPlan:
     kind = t.string("kind", choices=PARTICIPANT_KINDS)
     training, test = t.integer("training", 0), t.integer("test", 0)
     if training + test < 1:
         t.fail("test", "there must be at least one participant", "training + test >= 1")
-    profiles = tuple(
-        ProfileWeight(p.name("name"), p.number("weight", positive=True))
-        for p in t.tables("profiles", ("name", "weight"), [])
-    )
+    profiles = tuple(_profile(p) for p in t.tables("profiles", ("name", "weight"), []))
     if kind == "simulated" and not profiles:
         t.fail("profiles", "simulated participants need at least one profile", "[[participants.profiles]]")
     if kind == "real" and profiles:
@@ -388,13 +388,17 @@ def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Prot
     name = root.string("name")
     if not NAME_PATTERN.fullmatch(name):
         root.fail("name", f"invalid name {name!r}", "lower-case letters, digits, '_' and '-'")
+    from sim.robots import ROBOTS  # the registries, read here: importing this module stays light
+    from sim.scenarios import SCENARIOS
+    from studies.learners import LEARNERS
+
     robot = root.string("robot", choices=ROBOTS)
     scenario = root.string("scenario", choices=SCENARIOS)
-    if SCENARIOS[scenario] != robot:
+    if SCENARIOS[scenario].robot != robot:
         root.fail(
             "scenario",
-            f"{scenario!r} runs on robot {SCENARIOS[scenario]!r}, not {robot!r}",
-            [s for s, r in SCENARIOS.items() if r == robot],
+            f"{scenario!r} runs on robot {SCENARIOS[scenario].robot!r}, not {robot!r}",
+            [s for s, spec in SCENARIOS.items() if spec.robot == robot],
         )
     world = parse_world(root.table("world", WORLD_KEYS), fmt) if "world" in data else WorldSpec()
     learner = root.table("learner", ("kind", "carry_across_participants", "config"))
@@ -420,7 +424,7 @@ def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Prot
         scenario=scenario,
         seed=root.integer("seed", 0),
         learner=LearnerSpec(
-            learner.string("kind", choices=LEARNER_KINDS),
+            learner.string("kind", choices=LEARNERS),
             learner.boolean("carry_across_participants"),
             learner.free("config"),
         ),

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from studies.errors import ProtocolError, StudiesError
+from studies.learners import LEARNERS
 from studies.protocol import (
-    LEARNER_KINDS,
     PROTOCOLS_DIR,
     Placement,
     PlacementComponent,
@@ -25,6 +25,7 @@ from studies.protocol import (
     protocol_hash,
 )
 from studies.schedule import compile_schedule
+from studies.simulated import PROFILES
 
 DEMO_TEXT = (PROTOCOLS_DIR / "demo.toml").read_text()
 
@@ -63,7 +64,7 @@ def test_demo_loads_with_the_documented_shape():
 def test_every_registered_protocol_loads_and_compiles(name):
     p = load_named(name)
     assert p.name == name
-    assert p.learner.kind in LEARNER_KINDS
+    assert p.learner.kind in LEARNERS
     schedule = compile_schedule(p)
     assert len(schedule.participants) == p.participants.count
     for ps in schedule.participants:
@@ -89,7 +90,7 @@ MALFORMED = {
     "wrong type": ("episodes = 2", 'episodes = "two"', "phases[0].episodes", "an integer >= 1"),
     "bool for int": ("training = 2", "training = true", "participants.training", "an integer >= 0"),
     "bad enum": ('robot = "katana"', 'robot = "baxter"', "robot", "dexter, katana"),
-    "bad learner": ('kind = "scripted"', 'kind = "magic"', "learner.kind", ", ".join(LEARNER_KINDS)),
+    "bad learner": ('kind = "scripted"', 'kind = "magic"', "learner.kind", ", ".join(LEARNERS)),
     "robot mismatch": ('robot = "katana"', 'robot = "dexter"', "scenario", "dexter_table, dexter_gestures"),
     "negative episodes": (SECOND_PHASE, "episodes = -1\nexploration = false", "phases[1].episodes", ">= 1"),
     "zero timeout": ("timeout_s = 60.0", "timeout_s = 0", "phases[0].timeout_s", "> 0"),
@@ -112,6 +113,7 @@ MALFORMED = {
         "participants.profiles",
         "[[participants.profiles]]",
     ),
+    "unknown profile": ('name = "naive"', 'name = "nobody"', "participants.profiles[0].name", ", ".join(PROFILES)),
     "duplicate phase": ('name = "test"', 'name = "train"', "phases", "unique names"),
     "date in config": (
         "[learner.config]",
