@@ -34,6 +34,7 @@ from studies.learners import make_learner  # noqa: E402
 from studies.protocol import load_named  # noqa: E402
 from studies.runner import world_config_for  # noqa: E402
 from studies.schedule import compile_schedule  # noqa: E402
+from studies.seeding import learner_rng  # noqa: E402
 from studies.session import Session  # noqa: E402
 from studies.session_log import LogRates, SessionLog  # noqa: E402
 from studies.simulated import make_participant  # noqa: E402
@@ -109,8 +110,7 @@ def measure(protocol_name: str, ticks: int, seed: int) -> Timings:
     world = World(world_config_for(protocol))
     world.reset(protocol.scenario, 0)
     timings = Timings()
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0, 8)))
-    learner = TimedLearner(make_learner(protocol, rng), timings)
+    learner = TimedLearner(make_learner(protocol, learner_rng(seed, 0)), timings)
     person = make_participant(ps.profile or "naive", ps.code, np.random.default_rng(seed), world.config.control_dt)
     log = SessionLog(NullRecorder(), world, ps.code, protocol.learner.kind, LogRates())
     session = None

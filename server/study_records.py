@@ -2,7 +2,8 @@
 
 The same wiring as a headless run (`studies.runner`), for one real participant at a time: a study row per
 protocol (its hash) and seed, a participant row per schedule code, a session row per live session
-(created → running ⇄ paused → completed / aborted), an episode row as each episode ends, the checkpoint
+(created → running ⇄ paused → completed / aborted), an episode row as each episode ends (as a headless
+run writes it: `studies.rows`), the checkpoint
 `checkpoints/<study>_<participant>_s<session>.npz` rewritten at every episode end (one per session:
 two sessions of one participant may run at once), and the recording
 `recordings/<study>_<participant>_s<session>.mcap`, all under the server's data folder.
@@ -21,11 +22,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from studies.checkpoint import Checkpoint
 from studies.protocol import Protocol
+from studies.rows import episode_row, study_name
 from studies.schedule import ParticipantSchedule
+from studies.seeding import learner_rng
 from studies.session import EpisodeResult
 
 log = logging.getLogger(__name__)
@@ -54,7 +55,7 @@ class StudyPlan:
 
     @property
     def study_name(self) -> str:
-        return f"{self.protocol.name}-seed{self.seed}-{self.protocol.hash[:8]}"
+        return study_name(self.protocol, self.seed)
 
 
 @dataclass
@@ -138,17 +139,9 @@ class StudyRecords:
             self.db.set_participant_status(record.participant_id, "completed")
 
     def episode_ended(self, record: SessionRecord, result: EpisodeResult, checkpoint: Checkpoint) -> None:
-        self.db.add_episode(
-            record.session_id,
-            checkpoint.cursor - 1,  # its place in the participant's schedule (unique; `index` is per phase)
-            result.phase,
-            result.started_at,
-            result.started_at + result.duration,
-            result.outcome,
-            result.reward,
-            result.success,
-            {"phase_index": result.index, **result.data},
-        )
+        """The episode's row, as a headless run writes it (numbered by its place in the schedule), and the
+        session's checkpoint."""
+        self.db.add_episode(record.session_id, **episode_row(result, checkpoint.cursor - 1))
         checkpoint.save(record.checkpoint_path)
 
     # -- the learner and the recording's metadata ---------------------------------------------------------
@@ -163,8 +156,7 @@ class StudyRecords:
         from studies.schedule import participant_code
 
         ps = plan.schedule
-        rng = np.random.default_rng(np.random.SeedSequence(plan.seed, spawn_key=(ps.index, 8)))
-        learner = make_learner(plan.protocol, rng)
+        learner = make_learner(plan.protocol, learner_rng(plan.seed, ps.index))
         if plan.start_from is not None:
             learner.load_state_dict(Checkpoint.load(plan.start_from).learner)
             if plan.resume_at is not None:

@@ -80,7 +80,7 @@ def episode_rows(study: StudyData) -> list[dict[str, Any]]:
                     "episode": ep.index,
                     "phase": ep.phase,
                     "phase_episode": phase_episode,
-                    "exploration": start_event.get("exploration"),
+                    "exploration": ep.data.get("exploration", start_event.get("exploration")),
                     "outcome": ep.outcome,
                     "success": ep.success,
                     "reward": ep.reward,

@@ -214,10 +214,11 @@ def _learner_for(protocol, seed: int, participants: list, ps, folder: Path, stud
     so a carried-over stochastic learner may diverge; a deterministic one reproduces."""
     from studies.checkpoint import Checkpoint
     from studies.learners import make_learner
+    from studies.seeding import learner_rng
 
     position = next(i for i, p in enumerate(participants) if p.code == ps.code)
     start = next(p for p in reversed(participants[: position + 1]) if p.reset_learner or p is participants[0])
-    learner = make_learner(protocol, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(start.index, 8))))
+    learner = make_learner(protocol, learner_rng(seed, start.index))
     if start is ps:
         return learner, None
     previous = participants[position - 1]

@@ -9,7 +9,6 @@ up to the last flush and the sessions marked `recovered`.
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import os
 import sys
@@ -30,7 +29,9 @@ from studies.protocol import Protocol, list_protocols, load_named, load_protocol
 from studies.recording.channels import RECORDING_FORMAT_VERSION
 from studies.recording.salvage import salvage
 from studies.recording.writer import SessionRecorder
+from studies.rows import episode_row, study_name
 from studies.schedule import compile_schedule
+from studies.seeding import learner_rng, participant_rng
 from studies.session import EpisodeResult, Session
 from studies.session_log import LogRates, SessionLog
 from studies.simulated import make_participant
@@ -107,9 +108,7 @@ def run_protocol(
         if participants is not None:
             plan = plan[:participants]
         run_index = len(db.sessions_with_status("completed")) + len(db.sessions_with_status("recovered"))
-        study = db.create_study(
-            f"{protocol.name}-seed{seed}-run{run_index}", protocol.name, protocol.hash, protocol.version
-        )
+        study = db.create_study(study_name(protocol, seed, run_index), protocol.name, protocol.hash, protocol.version)
         world = World(world_config)
         model_hash = None
         results: dict[str, list[EpisodeResult]] = {}
@@ -118,11 +117,9 @@ def run_protocol(
         total = sum(len(p.episodes) for p in plan)
         bar = _progress(total, progress, protocol.name)
         for ps in plan:
-            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(ps.index, 9)))
             if learner is None or ps.reset_learner:
-                learner = make_learner(
-                    protocol, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(ps.index, 8)))
-                )
+                learner = make_learner(protocol, learner_rng(seed, ps.index))
+            rng = participant_rng(seed, ps.index)
             person = make_participant(ps.profile or "naive", ps.code, rng, world.config.control_dt)
             prow = db.add_participant(study.id, ps.code, ps.role, group=ps.group, profile=ps.profile, status="active")
             srow = db.create_session(prow.id, seed, protocol.hash)
@@ -150,20 +147,8 @@ def run_protocol(
             with SessionRecorder.open(mcap, metadata) as recorder:
                 log = SessionLog(recorder, world, ps.code, protocol.learner.kind, rates or LogRates())
 
-                numbers = itertools.count()  # the session's episode numbers, for the database
-
-                def on_end(result: EpisodeResult, ckpt: Checkpoint, srow=srow, ps=ps, numbers=numbers) -> None:
-                    db.add_episode(
-                        srow.id,
-                        next(numbers),  # the session's episode number; the phase's is in data
-                        result.phase,
-                        result.started_at,
-                        result.started_at + result.duration,
-                        result.outcome,
-                        result.reward,
-                        result.success,
-                        {**result.data, "phase_episode": result.index},
-                    )
+                def on_end(result: EpisodeResult, ckpt: Checkpoint, srow=srow, ps=ps) -> None:
+                    db.add_episode(srow.id, **episode_row(result, ckpt.cursor - 1))
                     ckpt.save(out / "checkpoints" / f"{study.name}_{ps.code}.npz")
                     bar.update(1)
 

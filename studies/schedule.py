@@ -5,9 +5,11 @@ Participants are numbered training first, then test (index 0 is `P01`). Every ra
 calls produce, so a draw depends only on (seed, key) and never on how many participants or phases
 there are:
 
-- key `(i, 0)`: participant i's own stream: group (counterbalance = "random"), simulated profile
+- key `(i, SCHEDULE)`: participant i's own stream: group (counterbalance = "random"), simulated profile
   (weighted), phase order (counterbalance_phases with "random");
-- key `(i, 1, p, e)`: the object placements of episode e of protocol phase p for participant i.
+- key `(i, PLACEMENT, p, e)`: the object placements of episode e of protocol phase p for participant i.
+
+(The streams are named in `studies.seeding`, with the other keys of a study.)
 
 Adding a participant at the end leaves every earlier participant's schedule unchanged; adding a training
 participant shifts the indices (and codes) of the test participants after it. Counterbalancing
@@ -27,6 +29,7 @@ import numpy as np
 
 from studies.errors import ProtocolError
 from studies.protocol import Phase, Placement, Protocol
+from studies.seeding import PLACEMENT, SCHEDULE, rng
 
 SCHEDULE_FORMAT_VERSION = 1
 
@@ -122,10 +125,6 @@ def participant_code(index: int) -> str:
     return f"P{index + 1:02d}"
 
 
-def _rng(seed: int, *key: int) -> np.random.Generator:
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))
-
-
 def _draw_placement(placement: Placement, rng: np.random.Generator) -> ObjectPlacement:
     comps = placement.components
     k = 0
@@ -143,8 +142,8 @@ def _episodes(protocol: Protocol, phases: list[Phase], seed: int, i: int) -> lis
     for phase in phases:
         p = numbers[phase.name]
         for e in range(phase.episodes):
-            rng = _rng(seed, i, 1, p, e)
-            placements = tuple(_draw_placement(pl, rng) for pl in phase.placements)
+            draws = rng(seed, i, PLACEMENT, p, e)
+            placements = tuple(_draw_placement(pl, draws) for pl in phase.placements)
             out.append(
                 ScheduledEpisode(
                     phase.name,
@@ -168,25 +167,25 @@ def compile_schedule(protocol: Protocol, seed: int | None = None) -> Schedule:
     roles = ["training"] * plan.training + ["test"] * plan.test
     participants = []
     for i, role in enumerate(roles):
-        rng = _rng(seed, i, 0)
+        own = rng(seed, i, SCHEDULE)
         group = None
         if plan.groups:
             if plan.counterbalance == "latin_square":
                 group = plan.groups[i % len(plan.groups)]
             elif plan.counterbalance == "random":
-                group = plan.groups[int(rng.integers(len(plan.groups)))]
+                group = plan.groups[int(own.integers(len(plan.groups)))]
             else:
                 group = plan.groups[0]
         profile = None
         if plan.profiles:
             weights = np.array([p.weight for p in plan.profiles], dtype=float)
-            profile = plan.profiles[int(rng.choice(len(weights), p=weights / weights.sum()))].name
+            profile = plan.profiles[int(own.choice(len(weights), p=weights / weights.sum()))].name
         phases = list(protocol.phases_for(role))
         if plan.counterbalance_phases and plan.counterbalance == "latin_square":
             shift = i % len(phases)
             phases = phases[shift:] + phases[:shift]
         elif plan.counterbalance_phases and plan.counterbalance == "random":
-            phases = [phases[j] for j in rng.permutation(len(phases))]
+            phases = [phases[j] for j in own.permutation(len(phases))]
         reset = i == 0 or not protocol.learner.carry_across_participants
         episodes = tuple(_episodes(protocol, phases, seed, i))
         participants.append(ParticipantSchedule(i, participant_code(i), role, group, profile, reset, episodes))

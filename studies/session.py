@@ -25,6 +25,7 @@ from studies.checkpoint import Checkpoint
 from studies.judges import make_judge
 from studies.participant import Participant, PersonView
 from studies.schedule import ParticipantSchedule, ScheduledEpisode
+from studies.seeding import episode_rng
 from studies.session_log import SessionLog
 
 
@@ -38,6 +39,7 @@ class EpisodeResult:
     started_at: float  # session time [s]
     duration: float  # simulated seconds
     data: dict[str, Any] = field(default_factory=dict)
+    exploration: bool | None = None  # the phase's exploration (None where unknown)
 
 
 class Session:
@@ -83,7 +85,7 @@ class Session:
         return self.results
 
     def _episode_rng(self, index: int) -> np.random.Generator:
-        return np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(self.schedule.index, 7, index)))
+        return episode_rng(self.seed, self.schedule.index, index)
 
     def run_episode(self) -> EpisodeResult:
         ep: ScheduledEpisode = self.schedule.episodes[self.cursor]
@@ -150,6 +152,7 @@ class Session:
         result = EpisodeResult(
             ep.phase, ep.index, done.outcome, done.reward, done.success, start, obs.time - t_start, done.data
         )
+        result.exploration = ep.exploration
         self.results.append(result)
         self.log.event(obs.time, "episode_end", ep.phase, ep.index, outcome=done.outcome, reward=done.reward)
         self.cursor += 1

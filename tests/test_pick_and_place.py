@@ -14,6 +14,7 @@ from studies.learners import make_learner
 from studies.protocol import load_named
 from studies.results_pick_and_place import key_results, rewards_to_switch
 from studies.schedule import compile_schedule
+from studies.seeding import participant_rng
 from studies.session import Session
 from studies.session_log import LogRates, SessionLog
 from studies.simulated import make_participant
@@ -32,8 +33,7 @@ def session():
     world.reset(protocol.scenario, 0)
     learner = make_learner(protocol, np.random.default_rng(0))
     # the teacher's randomness as `dyad run pick_and_place --seed 0` draws it
-    rng = np.random.default_rng(np.random.SeedSequence(0, spawn_key=(schedule.index, 9)))
-    teacher = make_participant("kinesthetic_teacher", schedule.code, rng)
+    teacher = make_participant("kinesthetic_teacher", schedule.code, participant_rng(0, schedule.index))
     log = SessionLog(NullRecorder(), world, schedule.code, learner.name, LogRates())
     results = Session(world, learner, teacher, schedule, protocol.scenario, log, FastClock(), 0).run()
     run = {"world": world, "learners": {schedule.code: learner}, "participants": {schedule.code: teacher}}
