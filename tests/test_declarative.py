@@ -133,8 +133,8 @@ def _check(summary: dict, max_episodes: int = 15) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(600)
-def test_the_study_runs_headless_and_finds_001s_key_results(tmp_path):
+@pytest.mark.timeout(1800)  # a hang guard only: ~7 min of one core quiet (79 episodes, perception-bound), twice
+def test_the_study_runs_headless_and_finds_001s_key_results(tmp_path):  # that beside two busy loops
     """A shortened declarative study (fewer trials per phase, same stages), one seed, end to end."""
     from studies.runner import run_protocol
 
