@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import httpx
 import pytest
 from test_cli import DYAD, bare_env, free_port
+from waiting import wait_for
 
 from studies.recording.salvage import is_finished
 from studies.runner import run_protocol
@@ -37,17 +37,22 @@ def start(args: list[str], tmp: Path, **env: str) -> tuple[subprocess.Popen, Pat
 
 
 def wait_until_it_answers(url: str, proc: subprocess.Popen, err: Path, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    def answers() -> bool:
         assert proc.poll() is None, f"exited {proc.returncode} before answering:\n{err.read_text()}"
         try:
             httpx.get(url, timeout=2.0)
-            return
+            return True
         except httpx.TransportError:  # not listening yet
-            time.sleep(0.2)
-    proc.kill()
-    proc.wait()
-    pytest.fail(f"{url} did not answer within {timeout_s} s:\n{err.read_text()}")
+            return False
+
+    try:
+        wait_for(answers, timeout_s, f"{url} to answer", every=0.2)
+    except AssertionError:
+        if proc.poll() is not None:  # it exited: that assertion says so
+            raise
+        proc.kill()
+        proc.wait()
+        raise AssertionError(f"{url} did not answer within {timeout_s} s:\n{err.read_text()}") from None
 
 
 def stop_quietly(proc: subprocess.Popen, err: Path, sig: signal.Signals, timeout_s: float = 60) -> str:
