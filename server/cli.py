@@ -62,7 +62,7 @@ def _report(args: argparse.Namespace) -> int:
             raise CliError(f"{args.source} is not a folder, and there is no ./data/dyad.db to find it in as a study")
         source, study = Path("data"), args.study or args.source
     out = Path(args.out) if args.out else default_out(source, study)
-    page = build_report(source, out, study=study, fmt=args.format)
+    page = build_report(source, out, study=study, fmt=args.format, include_pilots=args.include_pilots)
     print(f"report: {page}")
     return 0
 
@@ -135,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--study", default=None, help="study id or name (default: the folder's latest study)")
     p.add_argument("--out", default=None, help="output folder (default: DIR/reports/<study name>)")
     p.add_argument("--format", choices=("png", "svg"), default="png", help="figure format (default: png)")
+    p.add_argument(
+        "--include-pilots", action="store_true", help="also the experimenter's own (pilot) sessions (default: left out)"
+    )
     p.set_defaults(func=_report)
     p = sub.add_parser("protocols", help="list the study protocols")
     p.set_defaults(func=_protocols)

@@ -13,14 +13,14 @@ import zipfile
 from pathlib import Path as FilePath
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, Request
+from fastapi import APIRouter, Path, Query, Request
 from fastapi.responses import FileResponse, HTMLResponse, Response
 from sqlalchemy import select
 from sqlalchemy.orm import Session as OrmSession
 
 from server.deps import Experimenter
 from server.study_participants import StudyPathError, recording_closed
-from studies.storage_models import Study
+from studies.storage_models import PILOT, Study
 from web.pages import asset, render
 
 router = APIRouter(tags=["dashboard"])
@@ -68,7 +68,8 @@ def list_studies(request: Request, who: Experimenter) -> list[dict[str, Any]]:
     offered = _current_hashes(registry.protocols())
     out = []
     for st in rows:
-        people = db.list_participants(st.id)
+        everyone = db.list_participants(st.id)
+        people = [p for p in everyone if p.role != PILOT]  # the experimenter's own sessions are counted apart
         sessions = db.list_sessions(st.id)
         listed = settings.open_studies is None or st.protocol_name in settings.open_studies
         open_ = offered.get(st.protocol_name) == st.protocol_hash and listed  # the link leads to this study
@@ -76,7 +77,8 @@ def list_studies(request: Request, who: Experimenter) -> list[dict[str, Any]]:
             {
                 "id": st.id, "name": st.name, "protocol": st.protocol_name, "protocol_version": st.protocol_version,
                 "protocol_hash": st.protocol_hash, "created_at": st.created_at.isoformat(),
-                "participants": _count(p.status for p in people), "sessions": _count(r.status for r in sessions),
+                "participants": _count(p.status for p in people), "pilots": len(everyone) - len(people),
+                "sessions": _count(r.status for r in sessions),
                 "join_path": f"/study/{st.protocol_name}/join" if open_ else None,
             }
         )  # fmt: skip
@@ -109,6 +111,8 @@ def participants(request: Request, who: Experimenter, study_id: StudyId) -> list
     db = _records(request).db
     _study(request, study_id)
     enrollments = {e.participant_id: e for e in db.enrollments_of(study_id)}
+    pilots = {a.participant_id: a.decision.get("slot") for a in db.assignments_of(study_id)
+              if a.decision.get("kind") == "pilot"}  # fmt: skip
     sessions = db.list_sessions(study_id)
     out = []
     for p in db.list_participants(study_id):
@@ -117,6 +121,7 @@ def participants(request: Request, who: Experimenter, study_id: StudyId) -> list
         out.append(
             {
                 "id": p.id, "code": p.code, "role": p.role, "group": p.group, "status": p.status,
+                "pilot": p.role == PILOT, "pilot_slot": pilots.get(p.id),  # an experimenter's own session
                 "prolific_pid": p.prolific_pid, "study_id_ext": p.study_id_ext, "session_id_ext": p.session_id_ext,
                 "consent_version": consents[-1].consent_version if consents else None,
                 "consented_at": consents[-1].accepted_at.isoformat() if consents else None,
@@ -185,30 +190,38 @@ def withdraw_participant(request: Request, who: Experimenter, study_id: StudyId,
     return {"withdrawn": True, "deleted": deleted}
 
 
-def _build_report(request: Request, study_id: int) -> FilePath:
+IncludePilots = Annotated[bool, Query(description="also the experimenter's own (pilot) sessions")]
+
+
+def _build_report(request: Request, study_id: int, include_pilots: bool = False) -> FilePath:
     try:
         from studies.report import build_report
     except ImportError as exc:
         raise StudyPathError(503, f"report not available: this studio has no report builder ({exc})") from exc
     records = _records(request)
-    out = records.data_dir / "reports" / f"study{study_id}"
-    if "study" in inspect.signature(build_report).parameters:
+    out = records.data_dir / "reports" / (f"study{study_id}" + ("-with-pilots" if include_pilots else ""))
+    parameters = inspect.signature(build_report).parameters
+    if "include_pilots" in parameters:
+        return FilePath(build_report(records.data_dir, out, study=study_id, include_pilots=include_pilots))
+    if "study" in parameters:
         return FilePath(build_report(records.data_dir, out, study=study_id))
     return FilePath(build_report(records.data_dir, out))
 
 
 @router.get("/api/studies/{study_id}/report", response_class=FileResponse)
-def report(request: Request, who: Experimenter, study_id: StudyId):
-    """Build the study's report (`dyad report`) and return its report.html."""
+def report(request: Request, who: Experimenter, study_id: StudyId, include_pilots: IncludePilots = False):
+    """Build the study's report (`dyad report`) and return its report.html; pilots are left out unless asked."""
     _study(request, study_id)
-    return FileResponse(_build_report(request, study_id), media_type="text/html")
+    return FileResponse(_build_report(request, study_id, include_pilots), media_type="text/html")
 
 
 @router.get("/api/studies/{study_id}/report.zip")
-def report_zip(request: Request, who: Experimenter, study_id: StudyId) -> Response:
+def report_zip(
+    request: Request, who: Experimenter, study_id: StudyId, include_pilots: IncludePilots = False
+) -> Response:
     """The whole report folder (report.html, figures, CSV) as one zip file."""
     _study(request, study_id)
-    folder = _build_report(request, study_id).parent
+    folder = _build_report(request, study_id, include_pilots).parent
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
         for f in sorted(folder.rglob("*")):

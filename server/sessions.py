@@ -94,7 +94,9 @@ class SessionRegistry:
 
         With `protocol`: participant `participant` (0 is P01) of the protocol compiled with `seed` (default:
         the protocol's); else free play in `scenario` (default katana_pick_place) with `seed` (default 0).
-        `plan_options` sets further fields of the study's `StudyPlan` (see server/study_records.py).
+        `plan_options` sets further fields of the study's `StudyPlan` (see server/study_records.py); without
+        a `participant_id` there (one who joined through a study link), the session is the experimenter's
+        own: a pilot of that slot, with a participant row of its own.
         """
         plan = None
         if protocol is not None:

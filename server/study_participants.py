@@ -230,7 +230,8 @@ class StudyParticipants:
             return f"/s/{entry.id}?token={token}"
 
     def _start_point(self, info: StudyInfo, e) -> dict[str, Any]:
-        """Resume from this participant's last checkpoint, or start their slot (learner carried over)."""
+        """Resume from this participant's last checkpoint; else start their slot (`StudyRecords.make_learner`
+        carries the learner over from the previous slot's participants where the protocol says so)."""
         db, name = self.records.db, info.plan.study_name
         person = db.get_participant(e.participant_id)
         for row in sorted(self._sessions_of(e), key=lambda r: r.id, reverse=True):
@@ -244,18 +245,7 @@ class StudyParticipants:
             if episodes and episodes[-1].outcome == "stopped" and episodes[-1].index == cursor - 1:
                 cursor -= 1  # the episode a stop cut short runs again
             return {"start_from": path, "resume_at": cursor}
-        slot = info.schedules[e.slot]
-        if slot.reset_learner:
-            return {}
-        before = [x for x in db.enrollments_of(e.study_id) if x.slot == e.slot - 1]
-        found = []
-        for x in before:
-            code = db.get_participant(x.participant_id).code
-            for row in self._sessions_of(x):
-                path = self.records.checkpoint_path(name, code, row.id)
-                if path.exists():
-                    found.append(((row.status == "completed", row.id), path))
-        return {"start_from": max(found)[1]} if found else {}  # else the studio's default: by code
+        return {}
 
     def _sessions_of(self, e) -> list:
         return [r for r in self.records.db.list_sessions(e.study_id) if r.participant_id == e.participant_id]
@@ -301,9 +291,10 @@ class StudyParticipants:
                 if f.exists():
                     f.unlink()
                     removed += 1
-            report = self.records.data_dir / "reports" / f"study{person.study_id}"
-            if report.is_dir():  # a built report has their episodes in it: it goes too (it can be rebuilt)
-                shutil.rmtree(report)
+            reports = self.records.data_dir / "reports"
+            for report in (reports / f"study{person.study_id}", reports / f"study{person.study_id}-with-pilots"):
+                if report.is_dir():  # a built report has their episodes in it: it goes too (it can be rebuilt)
+                    shutil.rmtree(report)
         log.info("participant %s of %s withdrawn: %d sessions, %d files deleted", person.code, study_name,
                  len(sessions), removed)  # fmt: skip
         return {"sessions": len(sessions), "files": removed}

@@ -1,12 +1,18 @@
 """StudyRecords: where a live study session's data goes: database rows, the MCAP file, checkpoints.
 
 The same wiring as a headless run (`studies.runner`), for one real participant at a time: a study row per
-protocol (its hash) and seed, a participant row per schedule code, a session row per live session
-(created → running ⇄ paused → completed / aborted), an episode row as each episode ends (as a headless
-run writes it: `studies.rows`), the checkpoint
+protocol (its hash) and seed, a participant row per person, a session row per live session (created →
+running ⇄ paused → completed / aborted), an episode row as each episode ends (`studies.rows`), the checkpoint
 `checkpoints/<study>_<participant>_s<session>.npz` rewritten at every episode end (one per session:
 two sessions of one participant may run at once), and the recording
 `recordings/<study>_<participant>_s<session>.mcap`, all under the server's data folder.
+
+Rows are joined by id, never by code. A session's participant is the one who joined through the study
+link (`StudyPlan.participant_id`), or else the session is the experimenter's own, a *pilot*: a participant
+row of its own (role `pilot`, code `P01-pilot1`, its slot in the assignment log), never a slot of the
+counterbalancing, never given a completion code, left out of reports unless asked for, and its learner
+never handed on to a real participant (nor theirs to it): a learner carries over from the previous slot's
+sessions of the same kind, participants' from participants', pilots' from pilots'.
 
 The database opens on first use (a studio that only runs free-play sessions never creates one). When it
 opens, recordings of this studio that a crash left `running` or `paused` are salvaged and their sessions
@@ -25,9 +31,10 @@ from typing import Any
 from studies.checkpoint import Checkpoint
 from studies.protocol import Protocol
 from studies.rows import episode_row, study_name
-from studies.schedule import ParticipantSchedule
+from studies.schedule import ParticipantSchedule, participant_code
 from studies.seeding import learner_rng
 from studies.session import EpisodeResult
+from studies.storage_models import PILOT
 
 log = logging.getLogger(__name__)
 
@@ -44,7 +51,7 @@ class StudyPlan:
     paced: bool = False  # the participant starts each round ("Start the round")
     # A participant who joined through a study link (server/study_participants.py): their own row,
     participant_id: int | None = None
-    # the checkpoint their learner starts from (else the previous participant's, by code, as below),
+    # the checkpoint their learner starts from (else the previous slot's, as `make_learner` finds it),
     start_from: Path | None = None
     # with start_from, a resume: its world state too, and the schedule's episode to start at,
     resume_at: int | None = None
@@ -57,6 +64,11 @@ class StudyPlan:
     def study_name(self) -> str:
         return study_name(self.protocol, self.seed)
 
+    @property
+    def pilot(self) -> bool:
+        """The experimenter's own session (no participant who joined through a study link): a pilot."""
+        return self.participant_id is None
+
 
 @dataclass
 class SessionRecord:
@@ -68,6 +80,7 @@ class SessionRecord:
     mcap_path: Path
     checkpoint_path: Path
     status: str = "created"
+    code: str = ""  # the participant row's code (P01, P01.2, P01-pilot1): the files are named by it
 
 
 class StudyRecords:
@@ -97,22 +110,21 @@ class StudyRecords:
 
     # -- rows ---------------------------------------------------------------------------------------------
     def open_session(self, plan: StudyPlan) -> SessionRecord:
-        """The study and participant rows (found or made) and a new session row, status `created`."""
+        """The study row (found or made), the participant's row (theirs, by id; a new pilot row for the
+        experimenter's session) and a new session row, status `created`."""
         db, ps = self.db, plan.schedule
         with self._lock:  # two sessions of one study created at once must not make two study rows
             study_id = self.ensure_study(plan)
-            if plan.participant_id is not None:
-                person = db.get_participant(plan.participant_id)
+            if plan.pilot:
+                person = db.add_pilot(study_id, ps.index, ps.code, group=ps.group)
             else:
-                person = next((r for r in db.list_participants(study_id) if r.code == ps.code), None)
-            if person is None:
-                person = db.add_participant(study_id, ps.code, ps.role, group=ps.group)
+                person = db.get_participant(plan.participant_id)
             row = db.create_session(person.id, plan.seed, plan.protocol.hash)
         self.recordings.mkdir(parents=True, exist_ok=True)
         self.checkpoints.mkdir(parents=True, exist_ok=True)
         mcap = (self.recordings / f"{plan.study_name}_{person.code}_s{row.id}.mcap").resolve()
         ckpt = self.checkpoint_path(plan.study_name, person.code, row.id)
-        return SessionRecord(study_id, person.id, row.id, mcap, ckpt)
+        return SessionRecord(study_id, person.id, row.id, mcap, ckpt, code=person.code)
 
     def ensure_study(self, plan: StudyPlan) -> int:
         """The id of the plan's study row, made if missing."""
@@ -149,11 +161,11 @@ class StudyRecords:
         """The protocol's learner, and where its state came from.
 
         A participant whose schedule carries the learner over (`reset_learner` false) starts from the
-        checkpoint of the latest session of the participant before them in this study (a completed one
-        if there is one), as a headless run hands its learner on.
+        checkpoint of the latest session of the slot before theirs (a completed one if there is one), as a
+        headless run hands its learner on: a participant's from the previous slot's participants (who
+        joined through the study link), a pilot's from the previous slot's pilots, never across the two.
         """
         from studies.learners import make_learner
-        from studies.schedule import participant_code
 
         ps = plan.schedule
         learner = make_learner(plan.protocol, learner_rng(plan.seed, ps.index))
@@ -164,29 +176,36 @@ class StudyRecords:
             return learner, f"carried over from {plan.start_from.name}"
         if ps.reset_learner:
             return learner, "new"
-        previous = participant_code(ps.index - 1)
-        found = self._latest_checkpoint(plan, previous)
+        found = self.carried_checkpoint(plan)
         if found is None:
-            log.warning("%s: no checkpoint of %s in %s; the learner starts afresh", ps.code, previous, plan.study_name)
-            return learner, f"new (no checkpoint of {previous})"
-        path, session_id, status = found
+            whose = f"{participant_code(ps.index - 1)}'s {'pilots' if plan.pilot else 'participants'}"
+            log.warning("%s: no checkpoint of %s in %s; the learner starts afresh", ps.code, whose, plan.study_name)
+            return learner, f"new (no checkpoint of {whose})"
+        path, code, session_id, status = found
         learner.load_state_dict(Checkpoint.load(path).learner)
-        return learner, f"carried over from {previous} (session {session_id}, {status})"
+        return learner, f"carried over from {code} (session {session_id}, {status})"
 
-    def _latest_checkpoint(self, plan: StudyPlan, code: str) -> tuple[Path, int, str] | None:
+    def carried_checkpoint(self, plan: StudyPlan) -> tuple[Path, str, int, str] | None:
+        """The checkpoint a learner carried over to `plan` starts from: of the latest session (completed
+        first) of the slot before `plan`'s, among pilots for a pilot and among participants who joined
+        through the study link for them. (path, participant code, session id, session status), or None."""
         db = self.db
         study = self._find_study(plan)
         if study is None:
             return None
-        person = next((r for r in db.list_participants(study) if r.code == code), None)
-        if person is None:
-            return None
-        rows = [r for r in db.list_sessions(study) if r.participant_id == person.id]
+        previous = plan.schedule.index - 1
+        if plan.pilot:
+            people = {a.participant_id for a in db.assignments_of(study)
+                      if a.decision.get("kind") == "pilot" and a.decision.get("slot") == previous}  # fmt: skip
+        else:
+            people = {e.participant_id for e in db.enrollments_of(study) if e.slot == previous}
+        codes = {p.id: p.code for p in db.list_participants(study) if p.id in people}
+        rows = [r for r in db.list_sessions(study) if r.participant_id in codes]
         rows.sort(key=lambda r: (r.status == "completed", r.id), reverse=True)
         for r in rows:
-            path = self.checkpoints / f"{plan.study_name}_{code}_s{r.id}.npz"
+            path = self.checkpoint_path(plan.study_name, codes[r.participant_id], r.id)
             if path.exists():
-                return path, r.id, r.status
+                return path, codes[r.participant_id], r.id, r.status
         return None
 
     def _find_study(self, plan: StudyPlan) -> int | None:
@@ -212,8 +231,8 @@ class StudyRecords:
             "live_session": live_id,
             "mode": "live",
             "study": plan.study_name,
-            "participant": ps.code,
-            "role": ps.role,
+            "participant": ps.code,  # the schedule's code (a re-simulation finds the schedule by it)
+            "role": PILOT if plan.pilot else ps.role,
             "condition": ps.group or "",
             "protocol": p.name,
             "protocol_version": p.version,

@@ -266,6 +266,8 @@ class StudyLiveSession(LiveSession):
                 "study": plan.study_name,
                 "participant": plan.schedule.code,
                 "role": plan.schedule.role,
+                "pilot": plan.pilot,  # the experimenter's own session: its own row, left out of reports
+                "db_participant": rec.code,
                 "episode": k,
                 "episodes": n,
                 "phase": phase,

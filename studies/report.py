@@ -44,18 +44,25 @@ def draw_figures(study: StudyData, rows: list[dict], figures: Path, fmt: str) ->
     return [(p, CAPTIONS[p.stem]) for p in drawn if p is not None]
 
 
-def build_report(source: Path, out: Path, *, study: str | int | None = None, fmt: str = "png") -> Path:
+def build_report(
+    source: Path, out: Path, *, study: str | int | None = None, fmt: str = "png", include_pilots: bool = False
+) -> Path:
     """Build the report of one study of `source` into `out`; returns the path of report.html.
 
-    `study` is a study id or name (default: the folder's latest study); `fmt` is "png" or "svg".
+    `study` is a study id or name (default: the folder's latest study); `fmt` is "png" or "svg". The
+    experimenter's own sessions (pilots) are left out unless `include_pilots`.
     Raises ReportError for a folder without a database, an unknown study or one with no episode.
     """
     if fmt not in FORMATS:
         raise ReportError(f"unknown figure format {fmt!r}; formats: {', '.join(FORMATS)}")
-    data = load_study(Path(source), study)
+    data = load_study(Path(source), study, include_pilots)
     rows = episode_rows(data)
     if not rows:
-        raise ReportError(f"{source}: study {data.study.id} ({data.study.name}) has no finished episode yet")
+        pilots = f" ({data.pilots_left_out} pilot sessions left out: include them to see theirs)"
+        raise ReportError(
+            f"{source}: study {data.study.id} ({data.study.name}) has no finished episode yet"
+            + (pilots if data.pilots_left_out else "")
+        )
     out = Path(out)
     figures_dir = out / "figures"
     figures_dir.mkdir(parents=True, exist_ok=True)

@@ -20,7 +20,7 @@ from studies.recording import channels as ch
 from studies.recording.errors import RecordingError
 from studies.recording.reader import SessionReader
 from studies.storage import Database, open_database
-from studies.storage_models import Episode, Participant, Study, StudySession
+from studies.storage_models import PILOT, Episode, Participant, Study, StudySession
 
 
 class ReportError(StudiesError):
@@ -54,6 +54,7 @@ class StudyData:
     study: Study
     sessions: list[SessionData]
     summary: dict[str, Any] | None  # summary.json of a run folder, if it is this study's
+    pilots_left_out: int = 0  # the experimenter's own sessions, not in `sessions` (include_pilots to have them)
 
     @property
     def learner(self) -> str:
@@ -137,8 +138,9 @@ def _read_recording(data: SessionData) -> None:
                     data.tool_path.setdefault(frame, []).append((t, pos.tolist()))
 
 
-def load_study(source: str | Path, study: str | int | None = None) -> StudyData:
-    """Read one study of a run folder or a studio data folder back from its database and recordings."""
+def load_study(source: str | Path, study: str | int | None = None, include_pilots: bool = False) -> StudyData:
+    """Read one study of a run folder or a studio data folder back from its database and recordings; the
+    experimenter's own sessions (participants of role `pilot`) only with `include_pilots`."""
     source = Path(source)
     if not source.is_dir():
         raise ReportError(f"{source}: not a folder")
@@ -147,8 +149,11 @@ def load_study(source: str | Path, study: str | int | None = None) -> StudyData:
         studies = list_studies(db)
         row = choose_study(studies, study, source)
         participants = {p.id: p for p in db.list_participants(row.id)}
-        sessions = []
+        sessions, pilots = [], 0
         for srow in db.list_sessions(row.id):
+            if participants[srow.participant_id].role == PILOT and not include_pilots:
+                pilots += 1
+                continue
             data = SessionData(
                 srow, participants[srow.participant_id], db.episodes_of(srow.id), _find_mcap(source, srow.mcap_path)
             )
@@ -160,7 +165,7 @@ def load_study(source: str | Path, study: str | int | None = None) -> StudyData:
     finally:
         db.close()
     latest = row.id == max(r.id for r in studies)
-    return StudyData(source, row, sessions, _summary_of(source, row) if latest else None)
+    return StudyData(source, row, sessions, _summary_of(source, row) if latest else None, pilots)
 
 
 def _summary_of(source: Path, study: Study) -> dict[str, Any] | None:

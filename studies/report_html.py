@@ -101,6 +101,7 @@ def render(
         {"": "protocol hash", "value": s.protocol_hash},
         {"": "learner", "value": study.learner or "(mixed or unknown)"},
         {"": "sessions", "value": len(study.sessions)},
+        *([{"": "pilot sessions left out", "value": study.pilots_left_out}] if study.pilots_left_out else []),
         {"": "episodes", "value": len(episodes)},
         {"": "source", "value": str(study.source)},
     ]

@@ -25,6 +25,7 @@ from studies.storage_models import (
     ANNOTATION_KINDS,
     PARTICIPANT_ROLES,
     PARTICIPANT_STATUSES,
+    PILOT,
     SCHEMA_VERSION,
     SESSION_STATUSES,
     SESSION_TRANSITIONS,
@@ -177,6 +178,21 @@ class Database(EnrollmentMethods):
             s.add(row)
         return row
 
+    def add_pilot(self, study_id: int, slot: int, slot_code: str, group: str | None = None) -> Participant:
+        """An experimenter's session of schedule slot `slot` (code `slot_code`): a participant row of its own,
+        role `pilot`, code `<slot_code>-pilot<k>` (the first k free), and the assignment that says which slot
+        it ran (`{"kind": "pilot", "slot": slot, ...}`), in one transaction."""
+        with self._session() as s:
+            self._get(s, Study, study_id)
+            taken = set(s.scalars(select(Participant.code).where(Participant.study_id == study_id)))
+            code = next(c for k in range(1, len(taken) + 2) if (c := f"{slot_code}-pilot{k}") not in taken)
+            row = Participant(study_id=study_id, code=code, role=PILOT, group=group, status="enrolled")
+            s.add(row)
+            s.flush()  # its id
+            decision = {"kind": "pilot", "slot": slot, "code": slot_code, "group": group}
+            s.add(Assignment(study_id=study_id, participant_id=row.id, decision=decision))
+        return row
+
     def get_participant(self, participant_id: int) -> Participant:
         with self._session() as s:
             return self._get(s, Participant, participant_id)
@@ -315,7 +331,6 @@ class Database(EnrollmentMethods):
             stmt = select(Episode).where(Episode.session_id == session_id).order_by(Episode.index)
             return list(s.scalars(stmt))
 
-
     # --- annotations (review) ---------------------------------------------------------------------
 
     def add_annotation(
@@ -358,6 +373,7 @@ class Database(EnrollmentMethods):
     def delete_annotation(self, annotation_id: int) -> None:
         with self._session() as s:
             s.delete(self._get(s, Annotation, annotation_id))
+
 
 def _check(value: str, allowed: Any, what: str) -> None:
     if value not in allowed:

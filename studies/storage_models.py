@@ -21,7 +21,8 @@ from sqlalchemy import (
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 SCHEMA_VERSION = 2  # 2: annotations (review) and enrollments (participants who joined through a study link)
-PARTICIPANT_ROLES = ("training", "test")
+PILOT = "pilot"  # an experimenter's own session of a schedule slot (server/study_records.py): never in the data
+PARTICIPANT_ROLES = ("training", "test", PILOT)  # a string column: `pilot` needed no schema change
 PARTICIPANT_STATUSES = ("enrolled", "consented", "active", "completed", "withdrawn")
 ENROLLMENT_STATES = ("consented", "running", "completed", "abandoned")  # see server/study_participants.py
 SESSION_STATUSES = ("created", "running", "paused", "completed", "aborted", "recovered")
@@ -91,7 +92,7 @@ class Participant(Base):
     study_id_ext: Mapped[str | None] = mapped_column(String(128))
     session_id_ext: Mapped[str | None] = mapped_column(String(128))
     code: Mapped[str] = mapped_column(String(16))  # P01, P02, ... within the study
-    role: Mapped[str] = mapped_column(String(16))  # PARTICIPANT_ROLES
+    role: Mapped[str] = mapped_column(String(16))  # PARTICIPANT_ROLES; a pilot's slot is in its Assignment
     group: Mapped[str | None] = mapped_column("group_name", String(64))  # "group" is an SQL keyword
     profile: Mapped[str | None] = mapped_column(String(64))  # simulated profile; None for real people
     status: Mapped[str] = mapped_column(String(16), default="enrolled")  # PARTICIPANT_STATUSES

@@ -187,7 +187,8 @@ def test_a_study_session_runs_live_is_recorded_and_can_be_paused_and_stopped(cli
     assert meta["protocol"] == "live_test" and meta["mode"] == "live" and meta["participant"] == "P01"
     assert inputs[0] == "grab" and inputs[-1] == "release"
     assert events.count("episode_end") == 2
-    assert (data / "checkpoints" / f"{study['study']}_P01_s{study['db_session']}.npz").exists()
+    assert study["pilot"] and study["db_participant"] == "P01-pilot1"  # the experimenter's session: a pilot
+    assert (data / "checkpoints" / f"{study['study']}_P01-pilot1_s{study['db_session']}.npz").exists()
 
 
 def test_a_paced_session_waits_for_its_participant_then_completes(client, app):
@@ -215,10 +216,10 @@ def test_a_paced_session_waits_for_its_participant_then_completes(client, app):
     finally:
         db.close()
 
-    # The next participant's learner carries on from this one's checkpoint (the protocol says so).
+    # The next slot's pilot carries on from this pilot's checkpoint (the protocol says so).
     second = create(client, protocol="live_quick", participant=1, start=True)
     learner = wait_for(lambda: status(client, second["id"])["study"]["learner_state"], 3, "the learner")
-    assert learner == f"carried over from P01 (session {st['study']['db_session']}, completed)"
+    assert learner == f"carried over from P01-pilot1 (session {st['study']['db_session']}, completed)"
     client.post(f"/api/sessions/{second['id']}/stop", headers=EXP)
 
 

@@ -111,7 +111,7 @@ def test_link_consent_instructions_session_completion_code(tmp_path):
         sid2, _, _ = live_of(client, client.post(f"/study/{STUDY}/session").json()["viewer"])
         study = wait_for(lambda: study_status(client, sid2)["study"], 10, "the second session")
         assert study["participant"] == "P02"
-        assert study["learner_state"] == f"carried over from {st['study']['study']}_P01_s{row.id}.npz"
+        assert study["learner_state"] == f"carried over from P01 (session {row.id}, completed)"
         client.post(f"/api/sessions/{sid2}/stop", headers=EXP)
 
 

@@ -48,7 +48,9 @@ async function refreshLive() {
       el("button", { class: "quiet", onclick: () => control(s.id, "resume") }, "resume"), " ",
       el("button", { class: "danger", onclick: () => control(s.id, "stop") }, "stop"));
     const watch = el("a", { href: "/s/" + s.id + "?token=" + encodeURIComponent(token), target: "_blank" }, s.id);
-    return el("tr", {}, el("td", {}, watch), el("td", {}, (s.protocol || s.scenario) + " · " + (s.participant || "free play")),
+    const who = el("td", {}, (s.protocol || s.scenario) + " · " + (s.participant || "free play"), study.pilot ? " " : "",
+      study.pilot ? el("span", { class: "pill pilot", title: "the experimenter's own session: left out of reports" }, "pilot") : "");
+    return el("tr", {}, el("td", {}, watch), who,
       el("td", {}, el("span", { class: "pill " + st.state }, st.state)),
       el("td", {}, study.episodes ? study.episode + " / " + study.episodes + " " + study.phase : ""),
       el("td", {}, study.db_status || ""), el("td", {}, st.inputs ? st.inputs.applied + " applied" : ""), el("td", {}, buttons));
@@ -61,7 +63,7 @@ async function refreshStudies() {
   const fmt = (counts) => Object.entries(counts).map(([k, v]) => v + " " + k).join(", ") || "none";
   body.replaceChildren(...studies.map((s) => el("tr", {},
     el("td", {}, s.id), el("td", {}, s.name), el("td", {}, s.protocol + " v" + s.protocol_version),
-    el("td", {}, fmt(s.participants)), el("td", {}, fmt(s.sessions)),
+    el("td", {}, fmt(s.participants) + (s.pilots ? " (+ " + s.pilots + " pilot)" : "")), el("td", {}, fmt(s.sessions)),
     el("td", {}, s.join_path ? el("a", { href: s.join_path, target: "_blank" }, location.origin + s.join_path) : "closed"),
     el("td", {}, el("button", { class: "quiet", onclick: () => selectStudy(s) }, "open")))));
   if (studyId === null && studies.length) selectStudy(studies[studies.length - 1]);
@@ -119,7 +121,9 @@ async function refreshStudy() {
     json("/api/studies/" + id + "/participants"), json("/api/studies/" + id + "/assignments")]);
   drawCurves(curves);
   $("participants").querySelector("tbody").replaceChildren(...people.map((p) => el("tr", {},
-    el("td", {}, p.code), el("td", {}, p.role + " · " + (p.group || "-")),
+    el("td", {}, p.code, p.pilot ? " " : "", p.pilot ? el("span", { class: "pill pilot",
+      title: "the experimenter's own session: no slot, no completion code, left out of reports" }, "pilot") : ""),
+    el("td", {}, (p.pilot ? "slot " + (p.pilot_slot != null ? p.pilot_slot : "?") : p.role) + " · " + (p.group || "-")),
     el("td", {}, el("span", { class: "pill " + p.status }, p.status),
       p.enrollment && p.enrollment !== p.status ? " (link: " + p.enrollment + ")" : ""),
     el("td", {}, p.consent_version ? "v" + p.consent_version : "—"), el("td", {}, p.prolific_pid || "—"),
@@ -167,14 +171,15 @@ $("open").addEventListener("submit", async (event) => {
     refreshLive();
   } catch (e) { fail(e); }
 });
+const pilotsQuery = () => $("report-pilots").checked ? "?include_pilots=true" : "";  // pilots: left out by default
 $("report-html").addEventListener("click", () => {
   $("report-note").textContent = "Building the report…";
-  download("/api/studies/" + studyId + "/report", "report.html").then(() => { $("report-note").textContent = ""; },
+  download("/api/studies/" + studyId + "/report" + pilotsQuery(), "report.html").then(() => { $("report-note").textContent = ""; },
     (e) => { $("report-note").textContent = e.message; });
 });
 $("report-zip").addEventListener("click", () => {
   $("report-note").textContent = "Building the report…";
-  download("/api/studies/" + studyId + "/report.zip", "study" + studyId + "_report.zip").then(
+  download("/api/studies/" + studyId + "/report.zip" + pilotsQuery(), "study" + studyId + "_report.zip").then(
     () => { $("report-note").textContent = ""; }, (e) => { $("report-note").textContent = e.message; });
 });
 if (token) start();
