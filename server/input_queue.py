@@ -4,7 +4,7 @@ A flood (a client sending thousands of drags) must neither grow memory nor stall
 a grab or a release must never be lost. So only `Drag` events are droppable: when the queue is full the
 oldest queued drag goes first (a newer target supersedes it anyway). Other events are always accepted up
 to a hard cap of twice the size, beyond which `put` refuses them (the API answers 429) rather than
-dropping them silently.
+dropping them silently. `clear` (a paced session starting its round) keeps the events that let go.
 """
 
 from __future__ import annotations
@@ -12,7 +12,9 @@ from __future__ import annotations
 import threading
 from collections import deque
 
-from sim.inputs import Drag, HumanInput
+from sim.inputs import Drag, HideCard, HumanInput, Release
+
+LETTING_GO = (Release, HideCard)  # kept by `clear`
 
 
 class InputQueue:
@@ -57,9 +59,12 @@ class InputQueue:
             return [event]
 
     def clear(self) -> int:
+        """Drop what is queued, except the events that let go (Release, HideCard): what was done to a frozen
+        scene does not carry on, but a hand let go or a card lowered stays so. Returns how many were dropped."""
         with self._lock:
-            n = len(self._items)
-            self._items.clear()
+            kept = [e for e in self._items if isinstance(e, LETTING_GO)]
+            n = len(self._items) - len(kept)
+            self._items = deque(kept)
             return n
 
     def __len__(self) -> int:

@@ -205,7 +205,7 @@ class StudyLiveSession(LiveSession):
         finally:
             self._waiting = False
             self.viewer.show_ready(False)
-        self.inputs.clear()  # what was done to a frozen scene does not carry into the round
+        self.inputs.clear()  # what was done to a frozen scene does not carry into the round; a let-go does
 
     def _episode_ended(self, result, checkpoint) -> None:
         self.records.episode_ended(self.record, result, checkpoint)

@@ -111,6 +111,8 @@ def _recorded(
         starts, ends, outcomes, inputs = [], [], [], []
         for m in reader.messages([ch.TOPIC_STUDY_EVENTS, ch.TOPIC_HUMAN_INPUTS]):
             if m.topic == ch.TOPIC_HUMAN_INPUTS:
+                if m.data.get("by"):
+                    continue  # given by the session (a round's end lets go of the hand): its re-run gives them
                 data = {k: v for k, v in m.data.items() if k not in ("participant", "wall_time")}
                 inputs.append((m.t, input_from_dict(data)))
             elif m.data.get("event") == "episode_start":

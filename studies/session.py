@@ -19,7 +19,7 @@ import numpy as np
 
 from learning.learner import EpisodeInfo, EpisodeOutcome, Learner, ReportsEpisodeReward
 from sim.errors import InvalidInputError
-from sim.inputs import Grab, Release
+from sim.inputs import Grab, HideCard, Release
 from sim.world import World
 from studies.checkpoint import Checkpoint
 from studies.judges import make_judge
@@ -140,8 +140,9 @@ class Session:
                 self.on_tick(self.world, step.status)
             if self.clock.wait_until(obs.time) > 0.005:
                 self.late_steps += 1
-        self._obs = obs
         by_learner = done is not None and done is step.done
+        obs = self._let_go(obs)
+        self._obs = obs
         if done is None:
             done = verdict or EpisodeOutcome(reason, 0.0, False if reason == "timeout" else None)
         if not by_learner and isinstance(self.learner, ReportsEpisodeReward):  # the judge or the clock ended it
@@ -161,6 +162,22 @@ class Session:
         if self.on_episode_end is not None:
             self.on_episode_end(result, checkpoint)
         return result
+
+    def _let_go(self, obs):
+        """A round ends with the person's hands free: what they still hold is let go and the card lowered,
+        in one more control step (the learner's last command holds), recorded as inputs the session gave
+        (`by` "session": a re-simulation lets its own session give them again rather than replaying them).
+        So nothing held carries into the next round of a continuing world, into the checkpoint a resumed
+        session starts from, or past a release the person sent that never reached the world."""
+        letting_go = ([Release()] if self.world.hand.grab is not None else []) + (
+            [HideCard()] if self.world.person.card_shown else []
+        )
+        if not letting_go:
+            return obs
+        obs = self.world.step(None, letting_go)
+        self.log.inputs(obs.time, letting_go, by="session")
+        self.log.tick(obs)
+        return obs
 
     def _person_idle(self) -> bool:
         """Neither holding anything nor showing the card: an episode does not end mid-gesture."""

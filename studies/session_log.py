@@ -89,15 +89,20 @@ class SessionLog:
             self._last_image_time = obs.image_time
             self._next["image"] = t + 1.0 / self.rates.image_hz
 
-    def inputs(self, t: float, events: list[HumanInput]) -> None:
+    def inputs(self, t: float, events: list[HumanInput], by: str | None = None) -> None:
+        """The inputs applied in the step that ended at `t`; `by` names who gave them when the person did
+        not (the session letting go of the person's hand at a round's end: "session")."""
         t += self.offset
+        given = {} if by is None else {"by": by}
         for e in events:
-            if type(e) is Drag and e.orientation is None and all(map(math.isfinite, e.target)):
+            if not given and type(e) is Drag and e.orientation is None and all(map(math.isfinite, e.target)):
                 # The commonest input, many a second while a hand moves: written without json.dumps.
                 data = self._drag_prefix + ",".join(map(repr, map(float, e.target))).encode() + b"]}"
                 self.recorder.write_json_bytes(TOPIC_HUMAN_INPUTS, t, data)
                 continue
-            self.recorder.write_json(TOPIC_HUMAN_INPUTS, t, {"participant": self.participant, **input_to_dict(e)})
+            self.recorder.write_json(
+                TOPIC_HUMAN_INPUTS, t, {"participant": self.participant, **input_to_dict(e), **given}
+            )
 
     def decision(self, t: float, decision: dict[str, Any]) -> None:
         name = str(decision.get("event", decision.get("decision", "decision")))
