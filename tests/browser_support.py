@@ -109,7 +109,7 @@ def open_viewer(page, url: str, live) -> None:
     close viser's "software WebGL" notice, which would cover the scene."""
     assert page.goto(url).status == 200
     page.get_by_text("Show white card").wait_for(timeout=30_000)
-    wait_for(lambda: live.status()["viewer_clients"] == 1, 10, "the relayed viewer client")
+    wait_for(lambda: live.status()["viewer_clients"] == 1, what="the relayed viewer client")
     for close in page.locator("button.mantine-Notification-closeButton").all():
         close.click()
 

@@ -56,9 +56,9 @@ def study_status(client: TestClient, sid: str) -> dict:
 
 def play_round(client: TestClient, sid: str, token: str) -> int:
     """Start the waiting round as the participant does, and wait for it to end; the results so far."""
-    wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], 10, "the round to wait")
+    wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], what="the round to wait")
     done = len(study_status(client, sid)["study"]["results"])
     r = client.post(f"/api/sessions/{sid}/ready", params={"token": token})
     assert r.status_code == 200 and r.json() == {"started": True}, r.text
-    wait_for(lambda: len(study_status(client, sid)["study"]["results"]) > done, 20, "the round to end")
+    wait_for(lambda: len(study_status(client, sid)["study"]["results"]) > done, what="the round to end")
     return done + 1

@@ -134,7 +134,7 @@ def test_one_at_a_time_a_newcomer_waits_until_an_unwatched_session_is_abandoned(
         now[0] = T0 + dt.timedelta(seconds=31)  # the first participant's viewer never connected, 31 s ago
         r = client.post("/study/study_path/consent", json=body)
         assert r.status_code == 201, r.text
-        assert wait_for(lambda: not live.alive, 10, "the abandoned session to stop")
+        assert wait_for(lambda: not live.alive, what="the abandoned session to stop")
         db = service.records.db
         log = [(a.decision["kind"], a.decision.get("reason"), a.decision.get("slot")) for a in db.assignments_of(1)]
         assert log == [("assign", "assigned", 0), ("assign", "busy", None), ("reclaim", None, 0),
@@ -154,7 +154,7 @@ def test_a_full_study_says_so_at_its_link(tmp_path):
         viewer = client.post("/study/study_single/session").json()["viewer"]
         sid, token = viewer.split("/")[2].split("?")[0], viewer.split("token=")[1]
         play_round(client, sid, token)
-        assert wait_for(lambda: client.get("/study/study_single/status").json()["completion_code"], 10, "the code")
+        assert wait_for(lambda: client.get("/study/study_single/status").json()["completion_code"], what="the code")
         r = client.get("/study/study_single/join", follow_redirects=False)
         assert r.status_code == 303 and r.headers["location"].endswith("/complete")  # the one who took part
         client.cookies.clear()

@@ -89,13 +89,13 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
             within = lambda: live.body_positions()["ball"][0] < reach - 0.1  # noqa: E731
             # The person watches the ball and stops their hand once it is within reach.
             drag(page, (ox + x0, oy + y0), [(ox + x1, oy + y1)], steps=20, pause=0.05, until=within)
-            wait_for(lambda: live.status()["holding"] == "ball", 5, "the grab to reach the world")
-            wait_for(within, 10, f"the ball to come within reach (at {live.body_positions()['ball']})")
+            wait_for(lambda: live.status()["holding"] == "ball", what="the grab to reach the world")
+            wait_for(within, what=f"the ball to come within reach (at {live.body_positions()['ball']})")
             page.mouse.up()
-            wait_for(lambda: live.status()["holding"] is None, 5, "the release")
+            wait_for(lambda: live.status()["holding"] is None, what="the release")
             brought = np.array(live.body_positions()["ball"])
             released_at = live.status()["sim_time"]  # the robot goes on reaching, now for a ball it can get
-            wait_for(lambda: live.status()["sim_time"] > released_at + 1.0, 20, "a second of the robot's reach")
+            wait_for(lambda: live.status()["sim_time"] > released_at + 1.0, what="a second of the robot's reach")
             SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(SCREENSHOT))
 
@@ -153,7 +153,7 @@ def test_the_declarative_protocol_runs_live_in_its_own_world(studio):
     created, live = create_session(base, app, {"protocol": "declarative", "start": True}, EXP)
     sid = created["id"]
     try:
-        wait_for(lambda: live.status()["sim_time"] > 1.0, 20, "the session to step")
+        wait_for(lambda: live.status()["sim_time"] > 1.0, what="the session to step")
         study = live.status()["study"]
         assert (study["protocol"], study["learner"], study["phase"]) == ("declarative", "control_basis", "background")
         assert study["learner_status"] == "looking at the empty table" and study["db_status"] == "running"

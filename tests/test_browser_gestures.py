@@ -114,13 +114,13 @@ def test_the_participant_answers_the_robots_pointing_by_dragging_the_object_into
             x1, y1 = project(goal, camera, canvas["width"], canvas["height"])
             ox, oy = canvas["x"], canvas["y"]
             drag(page, (ox + x0, oy + y0), [(ox + x1, oy + y1)], steps=20, pause=0.05)
-            wait_for(lambda: live.status()["holding"] == wanted, 5, "the grab to reach the world")
+            wait_for(lambda: live.status()["holding"] == wanted, what="the grab to reach the world")
             # The round ends as soon as the robot sees the object within g, perhaps while it is still carried
             # (the session then stops stepping, and the object stays where it was).
             ended = lambda: len(live.status()["study"]["results"]) == 2  # noqa: E731
             within = lambda: live.body_positions()[wanted][0] < reach - 0.05  # noqa: E731
             wait_for(
-                lambda: within() or ended(), 8, f"the object to come within reach ({live.body_positions()[wanted]})"
+                lambda: within() or ended(), what=f"the object to come within reach ({live.body_positions()[wanted]})"
             )
             brought = np.array(live.body_positions()[wanted])
             time.sleep(0.3)

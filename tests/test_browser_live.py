@@ -64,7 +64,7 @@ def test_participant_sees_the_katana_drags_its_wrist_and_shows_the_card(studio, 
         response = page.goto(created["participant_url"])
         assert response.status == 200
         page.get_by_text("Show white card").wait_for(timeout=30_000)
-        wait_for(lambda: live.status()["viewer_clients"] == 1, 10, "the relayed viewer client")
+        wait_for(lambda: live.status()["viewer_clients"] == 1, what="the relayed viewer client")
         for close in page.locator("button.mantine-Notification-closeButton").all():
             close.click()  # the "software WebGL" notice would cover the scene
         time.sleep(1.5)  # let a few frames render
@@ -86,10 +86,10 @@ def test_participant_sees_the_katana_drags_its_wrist_and_shows_the_card(studio, 
         for i in range(1, 16):
             page.mouse.move(x - 6 * i, y + 3 * i)
             time.sleep(0.05)
-        wait_for(lambda: live.status()["held"] == ["arm"], 5, "the grab to reach the world")
+        wait_for(lambda: live.status()["held"] == ["arm"], what="the grab to reach the world")
         time.sleep(0.6)
         page.mouse.up()
-        wait_for(lambda: live.status()["held"] == [], 5, "the release")
+        wait_for(lambda: live.status()["held"] == [], what="the release")
         q1 = joints(base, sid)
         time.sleep(1.0)
         q2 = joints(base, sid)
@@ -100,9 +100,9 @@ def test_participant_sees_the_katana_drags_its_wrist_and_shows_the_card(studio, 
         # The white card, held up for a while, is what the robot's camera sees.
         before = white_fraction(live.last_observation.images["pickup_camera"])
         page.get_by_text("Show white card").click()
-        wait_for(lambda: white_fraction(live.last_observation.images["pickup_camera"]) > 0.3, 5, "the card")
+        wait_for(lambda: white_fraction(live.last_observation.images["pickup_camera"]) > 0.3, what="the card")
         assert before < 0.05
-        wait_for(lambda: not live.status()["card_shown"], 8, "the card to go down again")
+        wait_for(lambda: not live.status()["card_shown"], what="the card to go down again")
 
         # Shift-drag the green can up the screen: it slides over the table, away from the viewer.
         can0 = np.array(live.body_positions()["green_can"])
@@ -116,11 +116,11 @@ def test_participant_sees_the_katana_drags_its_wrist_and_shows_the_card(studio, 
             page.mouse.move(cx, cy - 5 * i)
             time.sleep(0.05)
             heights.append(live.body_positions()["green_can"][2])
-        wait_for(lambda: live.status()["holding"] == "green_can", 5, "the can in the person's hand")
+        wait_for(lambda: live.status()["holding"] == "green_can", what="the can in the person's hand")
         time.sleep(0.6)
         page.mouse.up()
         page.keyboard.up("Shift")
-        wait_for(lambda: live.status()["holding"] is None, 5, "the can let go")
+        wait_for(lambda: live.status()["holding"] is None, what="the can let go")
         time.sleep(0.5)
         can1 = np.array(live.body_positions()["green_can"])
         assert np.linalg.norm(can1[:2] - can0[:2]) > 0.05, (can0, can1)  # it moved over the table

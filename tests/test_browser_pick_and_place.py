@@ -105,12 +105,12 @@ def test_a_participant_demonstrates_one_drop_and_the_learner_maps_it_and_sees_th
     base, app = studio
     created, live = create_session(base, app, {"protocol": "pick_and_place_live", "start": True}, EXP)
     sid = created["id"]
-    learner = wait_for(lambda: live._session is not None and live._session.learner, 20, "the study session")
+    learner = wait_for(lambda: live._session is not None and live._session.learner, what="the study session")
     with launch_browser() as browser:
         page = browser.new_page(viewport=VIEWPORT)
         try:
             open_viewer(page, created["participant_url"], live)
-            wait_for(lambda: learner.map_.active_goal == "red", 10, "the robot to see the red can")
+            wait_for(lambda: learner.map_.active_goal == "red", what="the robot to see the red can")
             time.sleep(1.0)
 
             # The participant turns the view to look at the robot from across the table (the boxes left
@@ -128,11 +128,11 @@ def test_a_participant_demonstrates_one_drop_and_the_learner_maps_it_and_sees_th
             wrist = np.array(live.body_positions()["katana_link5"])
             states_before = learner.map_.n_states
             drag(page, pixel(wrist), [pixel((0.30, 0.05, 1.02)), pixel((0.30, 0.30, 1.05))])
-            wait_for(lambda: live.status()["held"] == ["arm"], 5, "the grab to reach the world")
+            wait_for(lambda: live.status()["held"] == ["arm"], what="the grab to reach the world")
             time.sleep(0.5)
             page.screenshot(path=str(SCREENSHOT))
             page.mouse.up()
-            wait_for(lambda: live.status()["held"] == [], 5, "the release")
+            wait_for(lambda: live.status()["held"] == [], what="the release")
             moved = np.array(live.body_positions()["katana_link5"]) - wrist
             assert np.linalg.norm(moved) > 0.08, moved  # the wrist went where the hand took it
             assert live.body_positions()["katana_link5"][1] > wrist[1] + 0.15  # towards box 1 (+y)
@@ -142,8 +142,8 @@ def test_a_participant_demonstrates_one_drop_and_the_learner_maps_it_and_sees_th
 
             page.get_by_text("Open gripper").click()
             page.get_by_text("Show white card").click()
-            wait_for(lambda: learner.rewards_ >= 1, 10, "the learner to see the card")
-            wait_for(lambda: not live.status()["card_shown"], 10, "the card to go down again")
+            wait_for(lambda: learner.rewards_ >= 1, what="the learner to see the card")
+            wait_for(lambda: not live.status()["card_shown"], what="the card to go down again")
             # eq. 3: while the card was up, the red goal was linked to the transition just performed
             assert float(np.max(learner.map_.goal_weights_["red"])) > 0.1
             assert live.status()["inputs"]["rejected"] == 0

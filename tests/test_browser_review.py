@@ -47,7 +47,7 @@ def test_reviewer_scrubs_to_an_event_and_sees_the_scene_and_the_learner_change(s
             assert response.status == 200
             page.get_by_text("Next event").wait_for(timeout=30_000)
             viewer = app.state.reviews.get(1)
-            wait_for(lambda: viewer.client_count == 1, 10, "the relayed review client")
+            wait_for(lambda: viewer.client_count == 1, what="the relayed review client")
             for close in page.locator("button.mantine-Notification-closeButton").all():
                 close.click()  # the "software WebGL" notice would cover the scene
             page.get_by_text("No decision yet.").wait_for(timeout=10_000)  # t = 0: the learner has not decided
@@ -67,13 +67,13 @@ def test_reviewer_scrubs_to_an_event_and_sees_the_scene_and_the_learner_change(s
                 page.mouse.move(x0 + (track["x"] + 0.4 * track["width"] - x0) * k / 8, y0)
                 time.sleep(0.05)
             page.mouse.up()
-            wait_for(lambda: 0.25 * end < viewer.t < 0.55 * end, 10, "the scrub to reach the viewer")
+            wait_for(lambda: 0.25 * end < viewer.t < 0.55 * end, what="the scrub to reach the viewer")
             scrubbed = viewer.t
 
             # Jump to the next event: the first marker after the scrubbed time.
             page.get_by_text("Next event").click()
             marker = next(m for m in viewer.index.markers if m.t > scrubbed + 1e-6)
-            wait_for(lambda: viewer.t == marker.t, 10, f"the jump to {marker.label}")
+            wait_for(lambda: viewer.t == marker.t, what=f"the jump to {marker.label}")
             decision = viewer.index.decision_at(marker.t).data["decision"]
             page.get_by_text(decision, exact=False).first.wait_for(timeout=10_000)  # the learner panel changed
             assert page.get_by_text("No decision yet.").count() == 0

@@ -67,7 +67,7 @@ def test_a_participant_goes_from_the_link_to_the_completion_code(studio, browser
                 page.reload()
                 page.get_by_role("button", name="Start the round").wait_for(timeout=30_000)
                 assert page.url.split("/s/")[1].split("?")[0] == sid and status(base, sid)["sim_time"] == t
-            wait_for(lambda: status(base, sid)["viewer_clients"] == 1, 10, "the viewer client")
+            wait_for(lambda: status(base, sid)["viewer_clients"] == 1, what="the viewer client")
             page.get_by_role("button", name="Start the round").click()
             wait_for(lambda k=k: len(status(base, sid)["study"]["results"]) > k, 30, f"round {k + 1} to end")
         page.get_by_role("link", name="Continue to the completion page").click(timeout=30_000)
@@ -99,7 +99,7 @@ def test_the_dashboard_shows_studies_live_sessions_participants_and_curves(studi
         page.locator("#login button").click()
         page.locator("#live tbody tr").first.wait_for()
         page.locator("#participants tbody tr").first.wait_for()
-        wait_for(lambda: page.locator("#curve").get_attribute("data-points") == "3", 10, "the curve's points")
+        wait_for(lambda: page.locator("#curve").get_attribute("data-points") == "3", what="the curve's points")
         assert page.locator("#curve circle").count() == 3 and page.locator("#curve polyline").count() == 1
         assert sid in page.locator("#live").inner_text() and "P02" in page.locator("#live").inner_text()
         people = page.locator("#participants").inner_text()
@@ -111,10 +111,10 @@ def test_the_dashboard_shows_studies_live_sessions_participants_and_curves(studi
         r = httpx.get(f"{base}{href}", timeout=30)
         assert r.status_code == 200 and "/review/" in r.text, r.text[:200]
         page.get_by_role("button", name="pause", exact=True).first.click()
-        wait_for(lambda: status(base, sid)["state"] == "paused", 10, "the pause from the dashboard")
+        wait_for(lambda: status(base, sid)["state"] == "paused", what="the pause from the dashboard")
         page.wait_for_timeout(2500)  # the table's next refresh shows it
         page.screenshot(path=str(SHOTS / "dashboard.png"), full_page=True)
         page.get_by_role("button", name="stop", exact=True).first.click()
-        wait_for(lambda: status(base, sid)["state"] == "stopped", 15, "the stop from the dashboard")
+        wait_for(lambda: status(base, sid)["state"] == "stopped", what="the stop from the dashboard")
     finally:
         page.close()

@@ -73,7 +73,7 @@ def test_the_dashboard_follows_a_study_as_it_runs(tmp_path):
         assert client.get(f"/api/studies/{study['id']}/participants", headers=EXP).json() == []
         assert not list((tmp_path / "recordings").glob("*P01*")) and not list((tmp_path / "checkpoints").glob("*P01*"))
         assert not (tmp_path / "reports" / f"study{study['id']}").exists()  # the report had their episodes
-        wait_for(lambda: not live.alive, 5, "the session to be gone")
+        wait_for(lambda: not live.alive, what="the session to be gone")
 
 
 def test_the_dashboard_page_loads_nothing_from_elsewhere(tmp_path):

@@ -33,7 +33,7 @@ def test_a_live_study_writes_the_episode_rows_a_headless_run_writes_and_its_repo
         sid, token, live = live_of(client, client.post(f"/study/{STUDY}/session").json()["viewer"])
         for _ in range(3):
             play_round(client, sid, token)
-        wait_for(lambda: live.record.status == "completed", 15, "the session to complete")
+        wait_for(lambda: live.record.status == "completed", what="the session to complete")
         r = client.get("/api/studies/1/report.zip", headers=EXP)
         assert r.status_code == 200, r.text[:300]
         table = zipfile.ZipFile(io.BytesIO(r.content)).read("episodes.csv").decode()

@@ -48,17 +48,17 @@ def test_a_queue_clear_keeps_the_releases_and_the_lowered_cards():
 
 def start_round_holding_the_can(client, sid: str, token: str) -> None:
     """Start the waiting round and take the can; wait until the round ends with the can still in hand."""
-    wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], 10, "the round to wait")
+    wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], what="the round to wait")
     done = len(study_status(client, sid)["study"]["results"])
     can = client.app.state.registry.get(sid).live.body_positions()["red_can"]
     part = {"Authorization": f"Bearer {token}"}
     assert client.post(f"/api/sessions/{sid}/ready", params={"token": token}).json() == {"started": True}
-    wait_for(lambda: not study_status(client, sid)["study"]["waiting_for_participant"], 10, "the round to start")
+    wait_for(lambda: not study_status(client, sid)["study"]["waiting_for_participant"], what="the round to start")
     grab = {"kind": "grab", "body": "red_can", "point": list(can), "target": list(can)}
     assert client.post(f"/api/sessions/{sid}/inputs", json=grab, headers=part).status_code == 202
-    wait_for(lambda: study_status(client, sid)["holding"] == "red_can", 10, "the can in the person's hand")
-    wait_for(lambda: len(study_status(client, sid)["study"]["results"]) > done, 20, "the round to end")
-    wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], 10, "the next round to wait")
+    wait_for(lambda: study_status(client, sid)["holding"] == "red_can", what="the can in the person's hand")
+    wait_for(lambda: len(study_status(client, sid)["study"]["results"]) > done, what="the round to end")
+    wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], what="the next round to wait")
 
 
 def release(client, sid: str, token: str) -> None:
@@ -76,7 +76,7 @@ def test_a_release_sent_between_rounds_leaves_nothing_grabbed_when_the_next_roun
         release(client, sid, token)  # while the next round waits
         assert client.post(f"/api/sessions/{sid}/ready", params={"token": token}).json() == {"started": True}
         t = study_status(client, sid)["sim_time"]
-        st = wait_for(lambda: (s := study_status(client, sid))["sim_time"] > t + 0.1 and s, 10, "round 2 to run")
+        st = wait_for(lambda: (s := study_status(client, sid))["sim_time"] > t + 0.1 and s, what="round 2 to run")
         assert st["holding"] is None and st["held"] == []
         mcap = st["study"]["mcap"]
         client.post(f"/api/sessions/{sid}/stop", headers=EXP)
@@ -97,11 +97,13 @@ def test_a_release_sent_before_a_reload_leaves_nothing_grabbed(tmp_path, protoco
         sid2, token2, _ = live_of(
             client, client.get(f"/study/{STUDY}/session", follow_redirects=False).headers["location"]
         )
-        st = wait_for(lambda: (s := study_status(client, sid2))["study"]["waiting_for_participant"] and s, 10, "resume")
+        st = wait_for(
+            lambda: (s := study_status(client, sid2))["study"]["waiting_for_participant"] and s, what="resume"
+        )
         assert st["study"]["learner_state"].startswith("resumed at episode 2") and st["holding"] is None
         assert client.post(f"/api/sessions/{sid2}/ready", params={"token": token2}).json() == {"started": True}
         t = st["sim_time"]
-        st = wait_for(lambda: (s := study_status(client, sid2))["sim_time"] > t + 0.1 and s, 10, "round 2 to run")
+        st = wait_for(lambda: (s := study_status(client, sid2))["sim_time"] > t + 0.1 and s, what="round 2 to run")
         assert st["holding"] is None and st["held"] == []
 
 
@@ -133,6 +135,6 @@ def test_a_reload_mid_drag_lets_go_of_what_the_hand_held(tmp_path):
                 ws.receive_bytes()
                 ws.send_bytes(camera)
                 ws.send_bytes(start)
-                wait_for(lambda: holding() == "red_can", 10, "the can in the person's hand")
-            wait_for(lambda: holding() is None, 10, "the hand to let go when the page went away")
+                wait_for(lambda: holding() == "red_can", what="the can in the person's hand")
+            wait_for(lambda: holding() is None, what="the hand to let go when the page went away")
         client.post(f"/api/sessions/{sid}/stop", headers=EXP)

@@ -33,7 +33,7 @@ def pilot(client: TestClient, participant: int = 0) -> tuple[str, str, object]:
 def run_through(client: TestClient, sid: str, token: str, live) -> None:
     for _ in range(3):
         play_round(client, sid, token)
-    wait_for(lambda: live.record.status == "completed", 15, "the session to complete")
+    wait_for(lambda: live.record.status == "completed", what="the session to complete")
 
 
 def sessions_of(client: TestClient, participant_id: int) -> list:
@@ -97,7 +97,7 @@ def test_the_next_participant_carries_on_from_the_participant_before_not_a_pilot
         client.post(f"/api/sessions/{sid}/stop", headers=EXP)
 
         first, token1, live1 = live_of(client, client.post(f"/study/{STUDY}/session").json()["viewer"])
-        assert wait_for(lambda: live1.learner_source, 10, "the learner") == "new"
+        assert wait_for(lambda: live1.learner_source, what="the learner") == "new"
         run_through(client, first, token1, live1)
         assert client.get(f"/study/{STUDY}/status").json()["completion_code"]
 
@@ -105,14 +105,14 @@ def test_the_next_participant_carries_on_from_the_participant_before_not_a_pilot
         join_and_consent(client, STUDY, pid="bbbbbbbbbbbbbbbbbbbbbbb2")
         second, _, live2 = live_of(client, client.post(f"/study/{STUDY}/session").json()["viewer"])
         assert live2.plan.schedule.code == "P02"
-        learner = wait_for(lambda: live2.learner_source, 10, "the learner")
+        learner = wait_for(lambda: live2.learner_source, what="the learner")
         assert learner == f"carried over from P01 (session {live1.record.session_id}, completed)"
         assert live1.record.session_id != pilot_session
         client.post(f"/api/sessions/{second}/stop", headers=EXP)
 
         # The pilot of slot 1 carries on from the pilot of slot 0, not from P01.
         sid, _, live = pilot(client, participant=1)
-        learner = wait_for(lambda: live.learner_source, 10, "the learner")
+        learner = wait_for(lambda: live.learner_source, what="the learner")
         assert learner == f"carried over from P01-pilot1 (session {pilot_session}, completed)"
         client.post(f"/api/sessions/{sid}/stop", headers=EXP)
 

@@ -127,7 +127,7 @@ def test_a_study_session_runs_live_is_recorded_and_can_be_paused_and_stopped(cli
     sid, token = created["id"], created["participant_token"]
     assert created["protocol"] == "live_test" and created["participant"] == "P01"
     live = app.state.registry.get(sid).live
-    study = wait_for(lambda: (s := status(client, sid)["study"])["db_status"] == "running" and s, 3, "running")
+    study = wait_for(lambda: (s := status(client, sid)["study"])["db_status"] == "running" and s, what="running")
     assert study["episodes"] == 3 and study["episode"] == 1 and study["learner_state"] == "new"
     assert "Hand the robot the red can." in live.viewer._instructions
 
@@ -140,11 +140,11 @@ def test_a_study_session_runs_live_is_recorded_and_can_be_paused_and_stopped(cli
         target = (can + [-0.012 * i, -0.01 * i, 0.0]).tolist()
         client.post(f"/api/sessions/{sid}/inputs", json={"kind": "drag", "target": target}, headers=part)
         time.sleep(0.02)
-    wait_for(lambda: np.linalg.norm(np.array(live.body_positions()["red_can"]) - can) > 0.05, 3, "the can to move")
+    wait_for(lambda: np.linalg.norm(np.array(live.body_positions()["red_can"]) - can) > 0.05, what="the can to move")
     client.post(f"/api/sessions/{sid}/inputs", json={"kind": "release"}, headers=part)
 
     # An episode ends (the 1.5 s timeout) and is written to the database as it ends.
-    wait_for(lambda: status(client, sid)["study"]["results"], 4, "the first episode to end")
+    wait_for(lambda: status(client, sid)["study"]["results"], what="the first episode to end")
     st = status(client, sid)
     assert st["study"]["results"][0]["outcome"] == "timeout" and st["study"]["episode"] == 2
     assert st["inputs"]["applied"] >= 3 and st["inputs"]["rejected"] == 0
@@ -159,13 +159,13 @@ def test_a_study_session_runs_live_is_recorded_and_can_be_paused_and_stopped(cli
     # Pause holds the world; resume goes on from there at real time, without racing to catch up.
     r = client.post(f"/api/sessions/{sid}/pause", headers=EXP)
     assert r.status_code == 200
-    wait_for(lambda: status(client, sid)["study"]["db_status"] == "paused", 2, "the pause")
+    wait_for(lambda: status(client, sid)["study"]["db_status"] == "paused", what="the pause")
     frozen = status(client, sid)["sim_time"]
     time.sleep(0.4)
     assert status(client, sid)["sim_time"] == frozen
     client.post(f"/api/sessions/{sid}/resume", headers=EXP)
     t0 = time.perf_counter()
-    wait_for(lambda: status(client, sid)["study"]["db_status"] == "running", 2, "the resume")
+    wait_for(lambda: status(client, sid)["study"]["db_status"] == "running", what="the resume")
     time.sleep(0.3)
     advanced, wall = status(client, sid)["sim_time"] - frozen, time.perf_counter() - t0
     assert 0.0 < advanced < wall + 0.1, (advanced, wall)  # not the 0.4 s of the pause on top
@@ -195,13 +195,13 @@ def test_a_paced_session_waits_for_its_participant_then_completes(client, app):
     created = create(client, protocol="live_quick", start=True, paced=True)
     sid, token = created["id"], created["participant_token"]
     live = app.state.registry.get(sid).live
-    wait_for(lambda: status(client, sid)["study"]["waiting_for_participant"], 3, "the round to wait")
+    wait_for(lambda: status(client, sid)["study"]["waiting_for_participant"], what="the round to wait")
     assert live.viewer.controls["ready"].visible
     time.sleep(0.2)
     assert status(client, sid)["sim_time"] == 0.0  # nothing moves until the participant starts the round
     r = client.post(f"/api/sessions/{sid}/ready", params={"token": token})
     assert r.status_code == 200 and r.json() == {"started": True}
-    st = wait_for(lambda: (s := status(client, sid))["state"] == "finished" and s, 5, "the session to finish")
+    st = wait_for(lambda: (s := status(client, sid))["state"] == "finished" and s, what="the session to finish")
     assert st["study"]["db_status"] == "completed" and st["study"]["results"][0]["outcome"] == "script_completed"
     assert not live.viewer.controls["ready"].visible
     assert client.post(f"/api/sessions/{sid}/ready", params={"token": token}).json() == {"started": False}
@@ -218,7 +218,7 @@ def test_a_paced_session_waits_for_its_participant_then_completes(client, app):
 
     # The next slot's pilot carries on from this pilot's checkpoint (the protocol says so).
     second = create(client, protocol="live_quick", participant=1, start=True)
-    learner = wait_for(lambda: status(client, second["id"])["study"]["learner_state"], 3, "the learner")
+    learner = wait_for(lambda: status(client, second["id"])["study"]["learner_state"], what="the learner")
     assert learner == f"carried over from P01-pilot1 (session {st['study']['db_session']}, completed)"
     client.post(f"/api/sessions/{second['id']}/stop", headers=EXP)
 
@@ -232,7 +232,7 @@ def test_a_crash_in_the_session_thread_fails_only_that_session(client, app, monk
     monkeypatch.setattr(ScriptedLearner, "act", broken)
     created = create(client, protocol="live_test", start=True)
     sid = created["id"]
-    st = wait_for(lambda: (s := status(client, sid))["state"] == "failed" and s, 5, "the failure")
+    st = wait_for(lambda: (s := status(client, sid))["state"] == "failed" and s, what="the failure")
     assert "the learner broke" in st["error"]
     assert st["study"]["db_status"] == "aborted" and st["study"]["outcome"] == "failed"
     with SessionReader(st["study"]["mcap"]) as rec:  # closed properly: the indexed reader opens it
@@ -292,9 +292,9 @@ def test_an_experimenter_watches_through_the_relay_but_cannot_drive(client, app)
         ws.send_bytes(_drag("start", node, index, can, can))
         ws.send_bytes(_drag("update", node, index, can, can + [-0.1, -0.1, 0.05]))
         ws.send_bytes(b"\xc1 not msgpack")
-        wait_for(lambda: live.viewer.client_count == 1, 3, "the watcher's viewer client")
+        wait_for(lambda: live.viewer.client_count == 1, what="the watcher's viewer client")
         client_id = next(iter(live.viewer.server.get_clients()))
-        wait_for(lambda: live.viewer.server.get_clients()[client_id].camera.position[0] == 1.0, 3, "the camera")
+        wait_for(lambda: live.viewer.server.get_clients()[client_id].camera.position[0] == 1.0, what="the camera")
         time.sleep(0.3)
     st = status(client, sid)
     assert not st["card_shown"] and st["holding"] is None and len(live.inputs) == 0
@@ -306,7 +306,7 @@ def test_an_experimenter_watches_through_the_relay_but_cannot_drive(client, app)
         ws.send_bytes(camera)
         ws.send_bytes(_gui_click(show))
         ws.send_bytes(_drag("start", node, index, can, can))
-        wait_for(lambda: (s := status(client, sid))["card_shown"] and s["holding"] == "red_can", 3, "the participant")
+        wait_for(lambda: (s := status(client, sid))["card_shown"] and s["holding"] == "red_can", what="the participant")
         ws.send_bytes(_drag("end", node, index, can, can))
     client.post(f"/api/sessions/{sid}/stop", headers=EXP)
 
@@ -317,12 +317,12 @@ def test_the_served_demo_is_a_paced_study_session_of_the_demo_protocol(tmp_path)
         entry, token = c.app.state.demo
         assert entry.protocol == "demo" and entry.participant == "P01"
         live = entry.live
-        wait_for(lambda: live.status()["study"]["waiting_for_participant"], 3, "the first round to wait")
+        wait_for(lambda: live.status()["study"]["waiting_for_participant"], what="the first round to wait")
         panel = live.viewer._status.content
         assert "Round 1 of 2 · train" in panel and "Start the round" in panel
         assert "Watch the robot pick up the can" in live.viewer._instructions  # the protocol's instructions
         assert c.get(f"/s/{entry.id}", params={"token": token}).status_code == 200
         assert c.post(f"/api/sessions/{entry.id}/ready", params={"token": token}).json() == {"started": True}
-        wait_for(lambda: live.status()["sim_time"] > 0.1, 3, "the round to run")
-        wait_for(lambda: "The robot: following its script" in live.viewer._status.content, 3, "the learner's status")
+        wait_for(lambda: live.status()["sim_time"] > 0.1, what="the round to run")
+        wait_for(lambda: "The robot: following its script" in live.viewer._status.content, what="the learner's status")
     assert live.state == "stopped" and live.record.status == "aborted"

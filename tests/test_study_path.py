@@ -81,7 +81,7 @@ def test_link_consent_instructions_session_completion_code(tmp_path):
             play_round(client, sid, token)
             if k < 2:
                 assert client.get(f"/study/{STUDY}/status").json()["completion_code"] is None
-        st = wait_for(lambda: (s := study_status(client, sid))["state"] == "finished" and s, 10, "the end")
+        st = wait_for(lambda: (s := study_status(client, sid))["state"] == "finished" and s, what="the end")
         assert f"/study/{STUDY}/complete" in live.viewer._status.content  # the panel links to the completion page
         with ThreadPoolExecutor(4) as pool:  # the completion page polling from several tabs at once
             polls = list(pool.map(lambda _: client.get(f"/study/{STUDY}/status").json(), range(8)))
@@ -103,13 +103,13 @@ def test_link_consent_instructions_session_completion_code(tmp_path):
         assert client.get(f"/study/{STUDY}/status").json()["completion_code"] == code  # the same code again
         r = client.get(f"/study/{STUDY}/join", follow_redirects=False)
         assert r.status_code == 303 and r.headers["location"] == f"/study/{STUDY}/complete"
-        wait_for(lambda: not live.alive, 15, "the finished session to close")
+        wait_for(lambda: not live.alive, what="the finished session to close")
 
         # The next participant takes slot P02; the protocol carries the learner over from P01's session.
         client.cookies.clear()
         join_and_consent(client, STUDY, pid="bbbbbbbbbbbbbbbbbbbbbbb2")
         sid2, _, _ = live_of(client, client.post(f"/study/{STUDY}/session").json()["viewer"])
-        study = wait_for(lambda: study_status(client, sid2)["study"], 10, "the second session")
+        study = wait_for(lambda: study_status(client, sid2)["study"], what="the second session")
         assert study["participant"] == "P02"
         assert study["learner_state"] == f"carried over from P01 (session {row.id}, completed)"
         client.post(f"/api/sessions/{sid2}/stop", headers=EXP)
@@ -122,7 +122,7 @@ def test_a_reload_resumes_the_same_session_and_a_restart_resumes_from_the_checkp
         viewer = client.post(f"/study/{STUDY}/session").json()["viewer"]
         sid, token, live = live_of(client, viewer)
         play_round(client, sid, token)
-        wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], 10, "round 2 to wait")
+        wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], what="round 2 to wait")
         before = study_status(client, sid)
         assert before["study"]["episode"] == 2 and before["sim_time"] > 0.3
 
@@ -145,7 +145,9 @@ def test_a_reload_resumes_the_same_session_and_a_restart_resumes_from_the_checkp
         assert r.status_code == 303
         sid2, token2, live2 = live_of(client, r.headers["location"])
         assert sid2 != sid
-        st = wait_for(lambda: (s := study_status(client, sid2))["study"]["waiting_for_participant"] and s, 10, "resume")
+        st = wait_for(
+            lambda: (s := study_status(client, sid2))["study"]["waiting_for_participant"] and s, what="resume"
+        )
         study = st["study"]
         assert study["episode"] == 2 and study["learner_state"].startswith("resumed at episode 2 from")
         # the same world: the continuing round picks up at the very state the first session left
@@ -155,8 +157,8 @@ def test_a_reload_resumes_the_same_session_and_a_restart_resumes_from_the_checkp
         np.testing.assert_array_equal(live2.world.get_state().physics, saved.world.physics)
         play_round(client, sid2, token2)
         play_round(client, sid2, token2)
-        wait_for(lambda: study_status(client, sid2)["state"] == "finished", 10, "the end")
-        code = wait_for(lambda: client.get(f"/study/{STUDY}/status").json()["completion_code"], 10, "the code")
+        wait_for(lambda: study_status(client, sid2)["state"] == "finished", what="the end")
+        code = wait_for(lambda: client.get(f"/study/{STUDY}/status").json()["completion_code"], what="the code")
         assert code
         new_checkpoint = tmp_path / "checkpoints" / f"{study['study']}_P01_s{study['db_session']}.npz"
         assert Checkpoint.load(new_checkpoint).learner == {"episodes_run": 4}  # the learner went on, not afresh

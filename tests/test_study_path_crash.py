@@ -66,7 +66,7 @@ def test_after_a_crash_the_participant_resumes_from_the_last_checkpoint(tmp_path
         r = client.get(f"/study/{STUDY}/session", follow_redirects=False)
         assert r.status_code == 303
         sid2 = r.headers["location"].split("/")[2].split("?")[0]
-        now = wait_for(lambda: (s := study_status(client, sid2))["study"]["waiting_for_participant"] and s, 10, "it")
+        now = wait_for(lambda: (s := study_status(client, sid2))["study"]["waiting_for_participant"] and s, what="it")
         assert now["study"]["episode"] == 3 and now["study"]["learner_state"].startswith("resumed at episode 3")
         live = client.app.state.registry.get(sid2).live
         np.testing.assert_array_equal(live.world.get_state().physics, checkpoint.world.physics)
