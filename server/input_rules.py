@@ -38,10 +38,8 @@ class InputRules:
         """The rules of a reset `sim.world.World` (call from the thread that owns it)."""
         from sim.world import BUTTONS, CARD_COLOURS, WORKSPACE_RADIUS
 
-        robot = world.scenario.robot
-        radius = world.index.body_radius
-        grabbable = {b: float(radius[b]) for b in world.index.grabbable}
-        return cls(robot, grabbable, BUTTONS[robot], CARD_COLOURS, WORKSPACE_RADIUS)
+        robot = world.robot
+        return cls(robot, world.grabbable(), BUTTONS[robot], CARD_COLOURS, WORKSPACE_RADIUS)
 
     def check(self, event: HumanInput, body_pos: Mapping[str, np.ndarray] | None = None) -> None:
         """Raise InvalidInputError, naming what is valid, for an input this world cannot apply."""

@@ -72,16 +72,15 @@ def describe(world) -> SceneDescription:
     """The SceneDescription of a reset `sim.world.World` (call from the thread that owns it)."""
     from sim.world import BUTTONS
 
-    m = world.model
-    static = {m.body(b).name or "world" for b in range(m.nbody) if m.body_weldid[b] == 0 and m.body_mocapid[b] < 0}
-    robot = world.scenario.robot
+    static = world.static_bodies()
+    robot = world.robot
     return SceneDescription(
         robot=robot,
         geoms=tuple(world.geometry()),
         static_bodies=frozenset(static),
-        grabbable=frozenset(world.index.grabbable) - frozenset(static),
+        grabbable=frozenset(world.grabbable()) - static,
         buttons=BUTTONS[robot],
-        present=bool(world.person.present),
+        present=bool(world.person_present),
         camera=CAMERAS[robot],
         poses=tuple(world.poses()),
     )

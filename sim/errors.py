@@ -18,3 +18,10 @@ class InvalidInputError(SimError, ValueError):
 
 class InvalidCommandError(SimError, ValueError):
     """A robot command with an unknown group, a wrong shape, a non-finite or out-of-range target."""
+
+
+class UnknownNameError(InvalidInputError, KeyError):
+    """A body, site, object or group name the scene does not have (the message lists those it has)."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0])

@@ -103,6 +103,17 @@ class ModelIndex:
         moving = [i for i, b in enumerate(self.posed_bodies) if m.body_weldid[b] != 0 or m.body_mocapid[b] >= 0]
         self.moving_bodies = self.posed_bodies[moving]
         self.moving_names = tuple(self.posed_names[i] for i in moving)
+        # Every named body and site, and each free object's velocity address: what World's accessors read.
+        self.body_ids = {m.body(b).name: b for b in range(1, m.nbody) if m.body(b).name}
+        self.site_ids = {m.site(s).name: s for s in range(m.nsite) if m.site(s).name}
+        self.free_qvel = {name: int(m.jnt_dofadr[m.body(name).jntadr[0]]) for name in free_objects}
+        self.joint_names = {
+            g.name: tuple(m.joint(int(m.actuator_trnid[a, 0])).name for a in g.actuators) for g in self.groups.values()
+        }
+        # Bodies that never move (welded to the world, not mocap), the world body included.
+        self.static_bodies = frozenset(
+            m.body(b).name or "world" for b in range(m.nbody) if m.body_weldid[b] == 0 and m.body_mocapid[b] < 0
+        )
 
     def joints_of(self, groups: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
         """Actuator ids and qpos addresses of the given groups, concatenated."""

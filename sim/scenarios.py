@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -43,6 +44,13 @@ class ObjectSpec:
     y_range: tuple[float, float]
 
 
+class Termination(Protocol):
+    """When an episode of a scene is over, from ground truth read through the world's accessors
+    (dm_control's `Task.get_termination(physics)`): None while it goes on, else how it ended."""
+
+    def get_termination(self, world: Any) -> str | None: ...
+
+
 @dataclass(frozen=True)
 class Scenario:
     name: str
@@ -57,6 +65,16 @@ class Scenario:
     default_placement: Callable[[np.random.Generator], dict[str, tuple[float, float]]]
     robot_base: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the robot root's position in the world [m]
     home: Mapping[str, tuple[float, ...]] = field(default_factory=dict)  # joint targets at reset, per group
+    # The episode endings this scene can tell from its ground truth, by name (see `Termination`).
+    terminations: Mapping[str, Callable[..., Termination]] = field(default_factory=dict)
+
+    def termination(self, name: str, **params: Any) -> Termination:
+        """A fresh termination condition of this scene (one per episode: it may keep state)."""
+        if name not in self.terminations:
+            raise InvalidInputError(
+                f"scenario {self.name!r} has no termination {name!r}; terminations: {sorted(self.terminations)}"
+            )
+        return self.terminations[name](**params)
 
     def placement(
         self, rng: np.random.Generator, overrides: Mapping[str, tuple[float, float]] | None = None
@@ -158,6 +176,42 @@ def _cans_in_storage(rng: np.random.Generator) -> dict[str, tuple[float, float]]
     return dict(CAN_STORAGE)
 
 
+class CanDropped:
+    """katana_pick_place: over once `can`, lifted by the robot (a hand-over by the person is not a pick),
+    has rested for 0.3 s (slower than 0.02 m/s, less than 0.09 m above the table) in a box or on the
+    table; it ended "box1", "box2" or "table"."""
+
+    LIFTED = KATANA_TABLE_TOP + 0.05 + 0.06  # the can's centre this high has left the table [m]
+    RESTING = KATANA_TABLE_TOP + 0.09  # ... and below this it lies in a box or on the table [m]
+    STILL_SPEED, STILL_FOR, BOX_HALF = 0.02, 0.3, 0.07  # [m/s], [s], [m]
+
+    def __init__(self, can: str):
+        self.can = can
+        self.lifted = False
+        self.still_since: float | None = None
+
+    def get_termination(self, world: Any) -> str | None:
+        pos = world.object_position(self.can)
+        speed = float(np.linalg.norm(world.object_velocity(self.can)))
+        if world.holding == self.can:
+            return None
+        if pos[2] > self.LIFTED:
+            self.lifted = True
+        if not self.lifted:
+            return None
+        if speed > self.STILL_SPEED or pos[2] > self.RESTING:
+            self.still_since = None
+            return None
+        t = world.time
+        if self.still_since is None:
+            self.still_since = t
+        if t - self.still_since < self.STILL_FOR:
+            return None
+        boxes = (("box1", BOX1_XY), ("box2", BOX2_XY))
+        h = self.BOX_HALF
+        return next((name for name, (bx, by) in boxes if abs(pos[0] - bx) < h and abs(pos[1] - by) < h), "table")
+
+
 _DEXTER_TABLE_SPEC = ObjectSpec(BALL_RADIUS, (0.45, 1.55), (-0.7, 0.7))
 _KATANA_SPEC = ObjectSpec(CAN_HALF_HEIGHT, (-0.3, 0.8), (-0.65, 0.65))
 
@@ -202,6 +256,7 @@ SCENARIOS: dict[str, Scenario] = {
         robot_base=(0.0, 0.0, KATANA_TABLE_TOP + KATANA_PEDESTAL),
         # At rest, folded up with the gripper open: where seed 002's reactive behaviour keeps the arm.
         home={"arm": KATANA_REST, "gripper": (0.30,)},
+        terminations={"can_dropped": CanDropped},
     ),
 }
 

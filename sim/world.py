@@ -12,15 +12,16 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from sim.accessors import WorldAccessors
 from sim.cameras import CameraRig
 from sim.errors import InvalidCommandError, InvalidInputError
-from sim.geometry import GEOM_KINDS, GeomSpec, Pose
+from sim.geometry import GEOM_KINDS, GeomSpec
 from sim.inputs import Drag, Grab, HideCard, HumanInput, Presence, Press, Release, ShowCard
 from sim.interaction import HumanHand
 from sim.model_index import ModelIndex
 from sim.models.katana import IR_RANGE
 from sim.models.props import PARKED
-from sim.observation import GroundTruth, Observation
+from sim.observation import Observation
 from sim.scenarios import Scenario, get_scenario
 
 STATE_VERSION = 1
@@ -64,7 +65,9 @@ class _Person:
     button_until: dict[str, float] = field(default_factory=dict)
 
 
-class World:
+class World(WorldAccessors):
+    """Reads of its state by name (body poses, joints, the grab, the person): `WorldAccessors`."""
+
     def __init__(self, config: WorldConfig | None = None):
         self.config = config or WorldConfig()
         self.scenario: Scenario | None = None
@@ -125,11 +128,6 @@ class World:
         rig = getattr(self, "rig", None)
         if rig is not None:
             rig.close()
-
-    @property
-    def groups(self) -> dict[str, int]:
-        """Actuator groups and their sizes: the shape of a command."""
-        return {name: len(g.actuators) for name, g in self.index.groups.items()}
 
     # -- stepping -------------------------------------------------------------------------------------
     def step(self, command: Command | None = None, inputs: Iterable[HumanInput] = ()) -> Observation:
@@ -239,6 +237,11 @@ class World:
             f"unknown input {event!r}; inputs: Grab, Drag, Release, ShowCard, HideCard, Press, Presence"
         )
 
+    def set_person_present(self, present: bool) -> None:
+        """The person steps up to the table or away, seen from the next step on (not an input: a
+        continuing world's new round sets it as a reset would)."""
+        self.person.present = present
+
     def _place_person(self) -> None:
         """The avatar stands across the table when present; its hand is on what it holds; the card
         is held up in front of the reward camera."""
@@ -291,27 +294,7 @@ class World:
             image_time=self._image_time,
         )
 
-    def ground_truth(self) -> GroundTruth:
-        d, idx = self.data, self.index
-        return GroundTruth(
-            time=float(d.time),
-            object_pos={n: d.qpos[a : a + 3].copy() for n, a in idx.free_qpos.items()},
-            object_quat={n: d.qpos[a + 3 : a + 7].copy() for n, a in idx.free_qpos.items()},
-            person_present=self.person.present,
-            card_shown=self.person.card_shown,
-            grabbed=self.hand.grab.body if self.hand.grab is not None else None,
-            site_pos={n: d.site_xpos[s].copy() for n, s in idx.grasp_sites.items()},
-        )
-
-    # -- for viewers and logs -------------------------------------------------------------------------
-    def poses(self, moving_only: bool = False) -> list[Pose]:
-        """Every body with geoms (or only those that can move), in the world frame. The world body is
-        the root frame itself (identity), so it has no pose of its own."""
-        d, idx = self.data, self.index
-        ids, names = (idx.moving_bodies, idx.moving_names) if moving_only else (idx.posed_bodies, idx.posed_names)
-        pos, quat = d.xpos[ids], d.xquat[ids]  # one copy each, rows handed out
-        return [Pose(name, pos[i], quat[i]) for i, name in enumerate(names)]
-
+    # -- for viewers and logs (poses, ground truth and the reads by name: sim/accessors.py) -------------
     def geometry(self) -> list[GeomSpec]:
         return self._geometry
 

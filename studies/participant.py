@@ -28,30 +28,29 @@ class PersonView:
 
     @property
     def time(self) -> float:
-        return float(self._world.data.time)
+        return self._world.time
 
     def object_position(self, name: str) -> np.ndarray:
-        return self._world.data.xpos[self._world.model.body(name).id].copy()
+        return self._world.body_position(name)
 
     def objects(self) -> dict[str, np.ndarray]:
-        return {n: self.object_position(n) for n in self._world.index.free_objects}
+        return {n: self._world.body_position(n) for n in self._world.object_names}
 
     def body_position(self, name: str) -> np.ndarray:
         """A robot link or any visible body, by name."""
-        return self._world.data.xpos[self._world.model.body(name).id].copy()
+        return self._world.body_position(name)
 
     def body_axes(self, name: str) -> np.ndarray:
         """A body's rotation (columns: its x, y, z axes in the world), e.g. where the head looks."""
-        return self._world.data.xmat[self._world.model.body(name).id].reshape(3, 3).copy()
+        return self._world.body_rotation(name)
 
     @property
     def card_shown(self) -> bool:
-        return self._world.person.card_shown
+        return self._world.card_shown
 
     @property
     def holding(self) -> str | None:
-        grab = self._world.hand.grab
-        return grab.body if grab is not None else None
+        return self._world.holding
 
 
 class Participant(Protocol):

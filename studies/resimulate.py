@@ -14,7 +14,6 @@ have done with these hands", not "what would the session have been".
 
 from __future__ import annotations
 
-import hashlib
 import json
 import sys
 from collections import deque
@@ -184,7 +183,7 @@ def resimulate(
     world = World(world_config_for(protocol))
     world.reset(protocol.scenario, 0)  # as `dyad run` does before its first session (the model hash)
     person = ReplayParticipant(ps.code, episodes, inputs, world.config.control_dt)
-    model_hash = hashlib.sha256(world.scene_xml.xml.encode()).hexdigest()[:16]
+    model_hash = world.model_hash
     new_meta = {
         **meta,
         "mujoco_version": mujoco.__version__,

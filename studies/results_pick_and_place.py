@@ -80,19 +80,13 @@ def rewards_to_switch(episodes: list[dict], red: dict[str, list[float]]) -> int 
 
 def _state_places(learner, world) -> list[dict[str, Any]]:
     """Each recruited state's tool position (the world's forward kinematics) and where that is."""
-    import mujoco
     import numpy as np
 
     from sim.scenarios import BOX1_XY, BOX2_XY, PICKUP_XY
 
-    m, d = world.model, mujoco.MjData(world.model)
-    arm = world.index.groups["arm"]
-    tcp = m.site("katana_tcp").id
     out = []
     for state in learner.states():
-        d.qpos[arm.qpos] = state["joints"]
-        mujoco.mj_kinematics(m, d)
-        p = d.site_xpos[tcp].copy()
+        p = world.site_position_at("katana_tcp", {"arm": state["joints"]})
         dist = {name: float(np.linalg.norm(p[:2] - np.array(xy))) for name, xy in
                 (("pickup", PICKUP_XY), ("box1", BOX1_XY), ("box2", BOX2_XY))}  # fmt: skip
         place = min(dist, key=dist.get)

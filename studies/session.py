@@ -92,7 +92,7 @@ class Session:
         params = dict(ep.params)
         if params.get("continue_world") and self._obs is not None:
             obs = self._obs  # the interaction goes on in the same world (seed 002 is one long session)
-            self.world.person.present = ep.person_present
+            self.world.set_person_present(ep.person_present)
         else:
             if self._obs is not None:  # the world's clock restarts: place this episode after the last one
                 self.log.offset += self._obs.time + self.world.config.control_dt
@@ -169,8 +169,8 @@ class Session:
         (`by` "session": a re-simulation lets its own session give them again rather than replaying them).
         So nothing held carries into the next round of a continuing world, into the checkpoint a resumed
         session starts from, or past a release the person sent that never reached the world."""
-        letting_go = ([Release()] if self.world.hand.grab is not None else []) + (
-            [HideCard()] if self.world.person.card_shown else []
+        letting_go = ([Release()] if self.world.holding is not None else []) + (
+            [HideCard()] if self.world.card_shown else []
         )
         if not letting_go:
             return obs
@@ -181,13 +181,13 @@ class Session:
 
     def _person_idle(self) -> bool:
         """Neither holding anything nor showing the card: an episode does not end mid-gesture."""
-        return self.world.hand.grab is None and not self.world.person.card_shown
+        return self.world.holding is None and not self.world.card_shown
 
     def _valid(self, inputs: list, t: float) -> list:
         """Inputs the world accepts; a bad one is logged and dropped, and the session goes on."""
         if not inputs:
             return inputs
-        valid, grabbing = [], self.world.hand.grab is not None
+        valid, grabbing = [], self.world.holding is not None
         for event in inputs:
             try:
                 self.world.check_input(event, grabbing)

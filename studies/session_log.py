@@ -37,11 +37,9 @@ class SessionLog:
         self.rates = rates
         self._next = {"tf": 0.0, "joint": 0.0, "image": 0.0}
         self._last_image_time: float | None = None
-        names = []
-        for g in world.index.groups.values():
-            names += [world.model.joint(int(world.model.actuator_trnid[a, 0])).name for a in g.actuators]
+        names = [n for g in world.groups for n in world.joint_names(g)]
         self._joint_names = names
-        self._robot = world.scenario.robot
+        self._robot = world.robot
         self._drag_prefix = (json.dumps({"participant": participant, "kind": "drag"})[:-1] + ', "target": [').encode()
         self._joint_prefix = (
             json.dumps({"robot": self._robot, "names": names}, separators=(",", ":"))[:-1] + ',"position":['
@@ -51,7 +49,7 @@ class SessionLog:
         self.offset = 0.0
 
     def scene(self) -> None:
-        t = self.offset + float(self.world.data.time)
+        t = self.offset + self.world.time
         self.recorder.write_scene(t, self.world.geometry())
         self.recorder.write_transforms(t, self.world.poses())
         self._next = {"tf": t, "joint": t, "image": t}
