@@ -17,9 +17,9 @@ import mujoco
 import numpy as np
 
 from sim.errors import UnknownNameError
-from sim.geometry import Pose
+from sim.geometry import GEOM_KINDS, GeomSpec, Pose
 from sim.interaction import GrabState
-from sim.model_index import Group
+from sim.model_index import Group, ModelIndex
 from sim.observation import GroundTruth
 
 
@@ -166,6 +166,10 @@ class WorldAccessors:
         """A fresh termination condition of this world's scenario (`Scenario.termination`)."""
         return self.scenario.termination(name, **params)
 
+    def geometry(self) -> list[GeomSpec]:
+        """Every geom of the scene, in its body's frame: what a viewer draws."""
+        return self._geometry
+
     # -- snapshots ------------------------------------------------------------------------------------
     def ground_truth(self) -> GroundTruth:
         d, idx = self.data, self.index
@@ -192,3 +196,29 @@ class _Scratch:
     def __init__(self, model: mujoco.MjModel):
         self.model = model
         self.data = mujoco.MjData(model)
+
+
+def scene_geometry(m: mujoco.MjModel, idx: ModelIndex) -> list[GeomSpec]:
+    """The drawable geoms of a compiled scene (built once, handed out by `geometry()`)."""
+    sizes = {"plane": 3, "sphere": 1, "capsule": 2, "ellipsoid": 3, "cylinder": 2, "box": 3}
+    kinds = {int(getattr(mujoco.mjtGeom, f"mjGEOM_{k.upper()}")): k for k in GEOM_KINDS}
+    out = []
+    for b, body in zip(idx.bodies_with_geoms, idx.body_names, strict=True):
+        for g in range(m.body_geomadr[b], m.body_geomadr[b] + m.body_geomnum[b]):
+            kind = kinds.get(int(m.geom_type[g]))
+            if kind is None:
+                continue
+            mat = m.geom_matid[g]
+            rgba = m.mat_rgba[mat] if mat >= 0 else m.geom_rgba[g]
+            out.append(
+                GeomSpec(
+                    body=body,
+                    kind=kind,
+                    size=tuple(float(s) for s in m.geom_size[g][: sizes[kind]]),
+                    pos=tuple(float(v) for v in m.geom_pos[g]),
+                    quat=tuple(float(v) for v in m.geom_quat[g]),
+                    rgba=tuple(float(v) for v in rgba),
+                    name=m.geom(g).name,
+                )
+            )
+    return out

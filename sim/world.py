@@ -12,10 +12,9 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from sim.accessors import WorldAccessors
+from sim.accessors import WorldAccessors, scene_geometry
 from sim.cameras import CameraRig
 from sim.errors import InvalidCommandError, InvalidInputError
-from sim.geometry import GEOM_KINDS, GeomSpec
 from sim.inputs import Drag, Grab, HideCard, HumanInput, Presence, Press, Release, ShowCard
 from sim.interaction import HumanHand
 from sim.model_index import ModelIndex
@@ -122,7 +121,7 @@ class World(WorldAccessors):
         c = self.config
         self.rig = CameraRig(self.model, scene.cameras, c.image_width, c.image_height)
         self._card_cam = self.model.camera(spec.reward_camera).id
-        self._geometry = _geometry(self.model, self.index)
+        self._geometry = scene_geometry(self.model, self.index)
 
     def close(self) -> None:
         rig = getattr(self, "rig", None)
@@ -294,10 +293,6 @@ class World(WorldAccessors):
             image_time=self._image_time,
         )
 
-    # -- for viewers and logs (poses, ground truth and the reads by name: sim/accessors.py) -------------
-    def geometry(self) -> list[GeomSpec]:
-        return self._geometry
-
     # -- checkpoints ----------------------------------------------------------------------------------
     def get_state(self) -> WorldState:
         m, d = self.model, self.data
@@ -399,28 +394,3 @@ def _within_workspace(target: np.ndarray) -> None:
         raise InvalidInputError(
             f"target {target.tolist()} is {np.linalg.norm(target):.2f} m from the robot; at most {WORKSPACE_RADIUS} m"
         )
-
-
-def _geometry(m: mujoco.MjModel, idx: ModelIndex) -> list[GeomSpec]:
-    sizes = {"plane": 3, "sphere": 1, "capsule": 2, "ellipsoid": 3, "cylinder": 2, "box": 3}
-    kinds = {int(getattr(mujoco.mjtGeom, f"mjGEOM_{k.upper()}")): k for k in GEOM_KINDS}
-    out = []
-    for b, body in zip(idx.bodies_with_geoms, idx.body_names, strict=True):
-        for g in range(m.body_geomadr[b], m.body_geomadr[b] + m.body_geomnum[b]):
-            kind = kinds.get(int(m.geom_type[g]))
-            if kind is None:
-                continue
-            mat = m.geom_matid[g]
-            rgba = m.mat_rgba[mat] if mat >= 0 else m.geom_rgba[g]
-            out.append(
-                GeomSpec(
-                    body=body,
-                    kind=kind,
-                    size=tuple(float(s) for s in m.geom_size[g][: sizes[kind]]),
-                    pos=tuple(float(v) for v in m.geom_pos[g]),
-                    quat=tuple(float(v) for v in m.geom_quat[g]),
-                    rgba=tuple(float(v) for v in rgba),
-                    name=m.geom(g).name,
-                )
-            )
-    return out
