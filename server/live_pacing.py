@@ -2,7 +2,8 @@
 parts a live session does not share with a headless run).
 
 `LiveParticipant` is a `RealParticipant` fed by the live session's InputQueue (what the viewer and the
-API submit), one event per control step as in free play. `PacedClock` is the `RealTimeClock`, counting
+API submit), one event per control step as in free play (a simulated person's too, given as its `feed`: the
+conformance test's). `PacedClock` is the `RealTimeClock` (or a given clock), counting
 the control steps and viewer frames that ran behind real time (the live benchmark reads these).
 """
 
@@ -11,8 +12,8 @@ from __future__ import annotations
 import time
 
 from server.input_queue import InputQueue
-from studies.clock import RealTimeClock
-from studies.participant import RealParticipant
+from studies.clock import FastClock, RealTimeClock
+from studies.participant import Participant, RealParticipant
 
 LATE_TICK = 0.005  # [s] behind real time: a late step (the Session's own threshold)
 LATE_FRAME = 0.5 / 30.0  # [s] behind real time: a late frame (half a frame period)
@@ -22,33 +23,56 @@ class LiveParticipant(RealParticipant):
     """A person in a browser: their inputs come from the session's InputQueue, one event per control step
     (a run of drags counts as its last), as in a free-play session; `submit` still works as well."""
 
-    def __init__(self, code: str, inputs: InputQueue, before_episode=None):
+    def __init__(self, code: str, inputs: InputQueue, before_episode=None, feed: Participant | None = None):
         super().__init__(code)
         self._inputs = inputs
         self._before_episode = before_episode
+        self._feed = feed
         self.taken = 0
 
     def begin_episode(self, episode, view) -> None:
         if self._before_episode is not None:
             self._before_episode(episode)
+        if self._feed is not None:
+            self._feed.begin_episode(episode, view)
 
     def poll(self, view) -> list:
+        if self._feed is not None:  # a simulated person at the table: their inputs go through the queue too
+            for event in self._feed.poll(view):
+                self._inputs.put(event)
         events = self._inputs.take() + super().poll(view)
         self.taken += len(events)
         return events
 
+    def end_episode(self, outcome: str) -> None:
+        if self._feed is not None:
+            self._feed.end_episode(outcome)
 
-class PacedClock(RealTimeClock):
-    """The real-time clock, counting control steps and viewer frames that ran behind it."""
 
-    def __init__(self) -> None:
-        super().__init__()
+class PacedClock:
+    """A session clock (the real-time one unless given another: a test's FastClock), counting control steps
+    and viewer frames that ran behind it, and the stalls it gave up catching up on (`slips`)."""
+
+    def __init__(self, inner: RealTimeClock | FastClock | None = None) -> None:
+        self.inner = inner if inner is not None else RealTimeClock()
+        self.realtime = self.inner.realtime
         self.ticks = self.late_ticks = self.frames = self.late_frames = 0
         self.frame_pending = False  # set by a step that published a frame: its lateness is the frame's
         self.resumed_at = time.perf_counter()
 
+    @property
+    def slips(self) -> int:
+        return getattr(self.inner, "slips", 0)
+
+    @property
+    def slipped_s(self) -> float:
+        return getattr(self.inner, "slipped_s", 0.0)
+
+    def start(self, sim_time: float) -> None:
+        self.inner.start(sim_time)
+
     def wait_until(self, sim_time: float) -> float:
-        late = super().wait_until(sim_time)
+        late = self.inner.wait_until(sim_time)
         self.ticks += 1
         self.late_ticks += late > LATE_TICK
         if self.frame_pending:

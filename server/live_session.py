@@ -1,13 +1,19 @@
-"""LiveSession: one world stepped in its own thread, paced to real time, mirrored to a viser viewer.
+"""LiveSession: one world run by the studies `Session` in its own thread, paced to real time, mirrored to a
+viser viewer.
 
 The thread alone owns the world (its MjData and, with EGL, its camera renderer): it calls
-`world_factory()` itself, builds the viewer, then loops: take the queued inputs, one control step
-(`_tick`, the seam), publish poses at 30 Hz, sleep to the wall clock. Everything else talks to it through
-the thread-safe `submit` (an InputQueue) and the control methods, which only set flags.
+`world_factory()` itself, builds the viewer, and, once started, runs a `Session` (DESIGN §2: the one
+loop, live and headless) with a paced clock (`PacedClock`, the `RealTimeClock` unless given another) and
+a `LiveParticipant` fed by this session's one InputQueue (the viewer's and the API's inputs, typed
+HumanInput messages). The viewer is published from the Session's `on_tick` every third control step
+(~33 Hz), the status panel four times a second. Pause blocks inside `on_tick` and re-anchors the clock on
+resume. Everything else talks to it through the thread-safe `submit` and the control methods, which only
+set flags; what comes out is `status()` (plain values) and the viewer.
 
-`step_fn(world, inputs) -> Observation` is the part the studies `Session` (world + learner + participant
-+ recorder) replaces; by default a step is `world.step(None, inputs)`: the robot holds still and only
-the person acts.
+Free play is such a session too: the robot holds still (`learning.hold_still`), no judge, one episode
+that goes on until stopped, nothing recorded (`studies.free_play`). A study session
+(`server.study_session`) runs a protocol's participant in the same loop, with its learner, recording and
+database rows. `learner_factory()` gives free play another robot (a test's crashing one).
 """
 
 from __future__ import annotations
@@ -18,21 +24,21 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from learning.hold_still import HoldStill
 from server.errors import SessionStartError, SessionStateError
 from server.input_queue import InputQueue
 from server.input_rules import InputRules
-from sim.errors import InvalidInputError
+from server.live_pacing import LiveParticipant, PacedClock
 from sim.inputs import HumanInput
 from sim.observation import Observation
-from studies.clock import MAX_LAG  # behind the wall clock this far, the pacing gives up catching up
+from studies.free_play import NullLog, free_play_schedule
+from studies.session import Session
 
 log = logging.getLogger(__name__)
 
-StepFn = Callable[[Any, list[HumanInput]], Observation]
 STATES = ("opening", "ready", "running", "paused", "finished", "stopped", "failed")
-PUBLISH_HZ = 30.0
-STATUS_HZ = 4.0
-WARN_EVERY = 1.0  # [s] between warnings about rejected inputs
+PUBLISH_EVERY = 3  # control steps (10 ms) per viewer frame: ~33 Hz
+STATUS_EVERY = 25  # control steps per status-panel refresh: 4 Hz
 STATE_WORDS = {  # what the participant's panel says in each state (running: what the robot is doing)
     "opening": "Connecting to the robot…",
     "ready": "Waiting for the experimenter to start the session.",
@@ -43,24 +49,26 @@ STATE_WORDS = {  # what the participant's panel says in each state (running: wha
 }
 
 
-def default_step(world, inputs: list[HumanInput]) -> Observation:
-    return world.step(None, inputs)
-
-
 class LiveSession:
     def __init__(
         self,
         world_factory: Callable[[], Any],
-        step_fn: StepFn | None = None,
+        learner_factory: Callable[[], Any] | None = None,
         *,
         name: str = "session",
         viewer_port: int = 8100,
         queue_size: int = 256,
         viewer_factory: Callable[..., Any] | None = None,
+        clock=None,
+        feed=None,
     ):
+        """`clock`: the session clock (default the real-time one; a test's FastClock); `feed`: a simulated
+        participant whose inputs go into this session's InputQueue as a person's would (the conformance
+        test's)."""
         self.name = name
         self._world_factory = world_factory
-        self._step_fn = step_fn or default_step
+        self._learner_factory = learner_factory or HoldStill
+        self._base_clock, self._feed = clock, feed
         self._viewer_port = viewer_port
         self._viewer_factory = viewer_factory
         self.inputs = InputQueue(queue_size)
@@ -70,7 +78,7 @@ class LiveSession:
         self.robot = ""
         self.state = "opening"
         self.error: str | None = None
-        self.robot_status = "The robot is waiting."  # a step_fn may set this (what the robot is doing)
+        self.robot_status = "The robot is waiting."  # what the robot is doing (its learner says)
         self.applied = self.rejected = self.steps = self.late = 0
         self.last_rejection: str | None = None
         self._last_obs: Observation | None = None
@@ -79,8 +87,12 @@ class LiveSession:
         self._lock = threading.Lock()
         self._wake = threading.Event()  # set when running or stopping
         self._stop = threading.Event()
-        self._ready = threading.Event()
-        self._warned_at = 0.0
+        self._opened = threading.Event()  # the thread set the world and viewer up (or failed to)
+        self._session: Session | None = None
+        self._clock: PacedClock | None = None
+        self._participant: LiveParticipant | None = None
+        self._log: Any = None
+        self._ticks = 0
         self._step_ms = self._publish_ms = 0.0  # moving averages of the work per step and per publish
         self._thread = threading.Thread(target=self._run, name=f"live-{name}", daemon=True)
 
@@ -88,7 +100,7 @@ class LiveSession:
     def open(self, timeout: float = 60.0) -> LiveSession:
         """Start the thread; return once the world and its viewer are up (the world is not stepped yet)."""
         self._thread.start()
-        if not self._ready.wait(timeout):
+        if not self._opened.wait(timeout):
             self.stop()
             raise SessionStartError(f"session {self.name} did not start within {timeout} s")
         if self.state == "failed":
@@ -112,9 +124,12 @@ class LiveSession:
         """Stop stepping, close the viewer and the world, end the thread. Idempotent."""
         self._stop.set()
         self._wake.set()
+        session = self._session
+        if session is not None:
+            session.stop_requested.set()
         if not self._thread.is_alive():
             with self._lock:
-                if self.state not in ("failed", "stopped") and not self._ready.is_set():
+                if self.state not in ("failed", "stopped") and not self._opened.is_set():
                     self.state = "stopped"  # never opened
             return
         if threading.current_thread() is not self._thread:
@@ -199,13 +214,13 @@ class LiveSession:
         except Exception as exc:  # reported through status and open()
             log.exception("session %s failed to start", self.name)
             self.state, self.error = "failed", f"{type(exc).__name__}: {exc}"
-            self._ready.set()
+            self._opened.set()
             self._teardown()
             return
         with self._lock:
             if self.state == "opening":
                 self.state = "ready"
-        self._ready.set()
+        self._opened.set()
         try:
             self._loop()
         except Exception as exc:  # a crash must not take the server down
@@ -230,49 +245,73 @@ class LiveSession:
         return {}
 
     def _loop(self) -> None:
-        dt = float(self.world.config.control_dt)
-        next_step = next_publish = next_status = time.perf_counter()
-        while not self._stop.is_set():
-            if self.state != "running":
-                self._show_status()
-                self._wake.wait(0.2)
-                next_step = next_publish = time.perf_counter()
-                continue
-            t0 = time.perf_counter()
-            self._tick()
-            now = time.perf_counter()
-            self._step_ms += 0.02 * ((now - t0) * 1e3 - self._step_ms)
-            if now >= next_publish:
-                next_publish = max(next_publish + 1.0 / PUBLISH_HZ, now)
-                self._publish()
-                self._publish_ms += 0.1 * ((time.perf_counter() - now) * 1e3 - self._publish_ms)
-            if now >= next_status:
-                self._show_status()
-                next_status = now + 1.0 / STATUS_HZ
-            next_step += dt
-            ahead = next_step - time.perf_counter()
-            if ahead > 0:
-                time.sleep(ahead)
-            elif ahead < -MAX_LAG:  # far behind (a stall): skip ahead rather than race to catch up
-                self.late += 1
-                next_step = time.perf_counter()
+        """Wait to be started, then run the session (free play: until stopped)."""
+        while self.state == "ready" and not self._stop.is_set():
+            self._show_status()
+            self._wake.wait(0.2)
+        if not self._stop.is_set():
+            self._run_session()
 
-    def _tick(self) -> None:
-        """One control step: the next input, one step of `step_fn`. Bad inputs are dropped, never fatal."""
-        inputs = self.inputs.take()
-        try:
-            obs = self._step_fn(self.world, inputs)
-            self.applied += len(inputs)
-        except InvalidInputError as exc:  # the world refused before changing anything: step without it
-            self.rejected += len(inputs)
-            self.last_rejection = str(exc)
-            now = time.monotonic()
-            if now - self._warned_at > WARN_EVERY:
-                log.warning("session %s: dropped input %s: %s", self.name, inputs, exc)
-                self._warned_at = now
-            obs = self._step_fn(self.world, [])
+    def _run_session(self) -> None:
+        """Free play: the hold-still robot, one open-ended episode in the world as it opened, no record."""
+        world = self.world
+        schedule = free_play_schedule(bool(world.person.present))
+        session = self._new_session(self._learner_factory(), schedule, NullLog(), seed=0)
+        session.resume(0)  # the world as the factory made it: the episode continues it
+        session.run()
+
+    def _new_session(self, learner, schedule, log, seed: int, on_episode_end=None, wait=None) -> Session:
+        """The `Session` of this live session: its world, `learner`, the person through the InputQueue
+        (`wait(episode)` holds each episode until they start it), the paced clock, `log`."""
+        self._participant = LiveParticipant(schedule.code, self.inputs, wait, self._feed)
+        self._clock = PacedClock(self._base_clock)
+        self._log = log
+        scenario = self.world.scenario.name
+        session = Session(
+            self.world, learner, self._participant, schedule, scenario, log, self._clock, seed, on_episode_end,
+            self._on_tick,
+        )  # fmt: skip
+        self._session = session
+        if self._stop.is_set():
+            session.stop_requested.set()
+        return session
+
+    def _on_tick(self, world, status: str) -> None:
+        """After every control step (the Session's thread): counters, pause, 30 Hz frames, the panel."""
+        clock = self._clock
+        self._step_ms += 0.02 * ((time.perf_counter() - clock.resumed_at) * 1e3 - self._step_ms)
         self.steps += 1
-        self._last_obs = obs
+        self.robot_status = status
+        session, participant = self._session, self._participant
+        self._last_obs = session.last_observation
+        self.rejected = session.dropped_inputs
+        self.applied = participant.taken - session.dropped_inputs
+        self.last_rejection = self._log.last_warning
+        self.late = clock.late_ticks
+        if self.state == "paused" and not self._stop.is_set():
+            self._hold(world)
+        self._ticks += 1
+        if self._ticks % PUBLISH_EVERY == 0:
+            t0 = time.perf_counter()
+            self._publish()
+            clock.frame_pending = True
+            self._publish_ms += 0.1 * ((time.perf_counter() - t0) * 1e3 - self._publish_ms)
+        if self._ticks % STATUS_EVERY == 0:
+            self._show_status()
+
+    def _hold(self, world) -> None:
+        """Paused: block here (the world is not stepped) until resumed or stopped; then re-anchor the clock."""
+        self._on_pause("paused")
+        self._publish()
+        self._show_status()
+        while self.state == "paused" and not self._stop.is_set():
+            self._wake.wait(0.2)
+        if not self._stop.is_set():
+            self._on_pause("running")
+        self._clock.start(float(world.data.time))
+
+    def _on_pause(self, status: str) -> None:
+        """Paused or running again (a study session marks its database row)."""
 
     def _publish(self) -> None:
         """At 30 Hz: poses to the viewer, and a snapshot for `status()` (read by other threads)."""

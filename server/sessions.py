@@ -21,7 +21,7 @@ from pathlib import Path
 
 from server.auth import new_participant_token, token_hash
 from server.errors import InvalidRequestError, ServerError, SessionLimitError
-from server.live_session import LiveSession, StepFn
+from server.live_session import LiveSession
 from server.study_records import StudyPlan, StudyRecords
 from sim.scenarios import get_scenario
 
@@ -63,7 +63,7 @@ class SessionRegistry:
         viewer_port_start: int = 8100,
         queue_size: int = 256,
         world_factory: Callable[[str, int, bool | None], Callable[[], object]] = default_world_factory,
-        step_fn: StepFn | None = None,
+        learner_factory: Callable[[], object] | None = None,
         records: StudyRecords | None = None,
         protocol_dir: str | Path | None = None,
     ):
@@ -73,7 +73,7 @@ class SessionRegistry:
         self.records = records
         self.protocol_dir = Path(protocol_dir) if protocol_dir is not None else None
         self._world_factory = world_factory
-        self._step_fn = step_fn
+        self._learner_factory = learner_factory  # free play's robot (default: it holds still)
         self._entries: dict[str, SessionEntry] = {}
         self._by_token: dict[str, str] = {}
         self._opening = 0
@@ -131,7 +131,8 @@ class SessionRegistry:
 
                 live = StudyLiveSession(plan, self._records(), **options).open()
             else:
-                live = LiveSession(self._world_factory(scenario, seed, person_present), self._step_fn, **options).open()
+                world_factory = self._world_factory(scenario, seed, person_present)
+                live = LiveSession(world_factory, self._learner_factory, **options).open()
         finally:
             with self._lock:
                 self._opening -= 1

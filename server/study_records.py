@@ -21,7 +21,6 @@ marked `recovered`, as `dyad run` does for its own.
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import threading
 from dataclasses import dataclass
@@ -220,29 +219,14 @@ class StudyRecords:
 
     @staticmethod
     def metadata(plan: StudyPlan, record: SessionRecord, world, live_id: str) -> dict[str, Any]:
-        import mujoco
+        """The recording's metadata, as a headless run writes it (`studies.recording_metadata`), and the
+        live session's name; a pilot's role is `pilot`."""
+        from studies.recording_metadata import model_hash, recording_metadata
 
-        from studies.recording.channels import RECORDING_FORMAT_VERSION
-
-        p, ps = plan.protocol, plan.schedule
-        return {
-            "format_version": RECORDING_FORMAT_VERSION,
-            "session_id": str(record.session_id),
-            "live_session": live_id,
-            "mode": "live",
-            "study": plan.study_name,
-            "participant": ps.code,  # the schedule's code (a re-simulation finds the schedule by it)
-            "role": PILOT if plan.pilot else ps.role,
-            "condition": ps.group or "",
-            "protocol": p.name,
-            "protocol_version": p.version,
-            "protocol_hash": p.hash,
-            "seed": plan.seed,
-            "scenario": p.scenario,
-            "learner": p.learner.kind,
-            "mujoco_version": mujoco.__version__,
-            "model_hash": hashlib.sha256(world.scene_xml.xml.encode()).hexdigest()[:16],
-        }
+        return recording_metadata(
+            plan.protocol, plan.seed, plan.schedule, study=plan.study_name, session_id=record.session_id,
+            model=model_hash(world), role=PILOT if plan.pilot else None, live_session=live_id, mode="live",
+        )  # fmt: skip
 
     # -- after a crash ------------------------------------------------------------------------------------
     def _recover(self, db) -> None:

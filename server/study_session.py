@@ -1,16 +1,15 @@
 """StudyLiveSession: a live session that runs one participant of a protocol through the studies `Session`.
 
-The session thread builds what a headless run builds (DESIGN §2: live and headless share the loop; only
-the clock and the participant source differ): the World, the protocol's learner, a `RealParticipant`
-fed by this session's InputQueue (the viewer's and the API's inputs), a `SessionLog` over a
-`SessionRecorder`, a `RealTimeClock`, and the database rows (`StudyRecords`); then it runs
-`Session.run()`. The viewer is published from `on_tick` every third control step (~33 Hz), the status
-panel four times a second: the learner's status line, the round and how many there are, the phase.
+The session loop is the live session's (`server.live_session`: the paced clock, the participant through
+the one InputQueue, publishing and pausing in `on_tick`); what a study adds is what a headless run builds
+(DESIGN §2: live and headless share the loop; only the clock and the participant source differ): the
+World in the protocol's `[world]`, the protocol's learner, a `SessionLog` over a `SessionRecorder` with
+the recording's metadata (`studies.recording_metadata`), and the database rows (`StudyRecords`).
 
-Pause blocks inside `on_tick` and re-anchors the clock on resume, so the clock does not race to catch up.
-Stop sets `stop_requested`: the episode under way ends as `stopped`, the recording is closed and the
-session row marked `aborted` (`completed` when every episode ran). A crash does the same and fails only
-this session. After the last episode the viewer stays up (`finished`) with a thank-you until stopped.
+Stop sets the Session's `stop_requested`: the episode under way ends as `stopped`, the recording is
+closed and the session row marked `aborted` (`completed` when every episode ran). A crash does the same
+and fails only this session. After the last episode the viewer stays up (`finished`) with a thank-you
+until stopped.
 
 A `paced` session holds each episode, its world just reset, until the participant presses "Start the
 round" (or `POST /api/sessions/{id}/ready`); the hold is in the participant source's `begin_episode`,
@@ -21,18 +20,14 @@ from __future__ import annotations
 
 import logging
 import threading
-import time
 from typing import Any
 
-from server.live_pacing import LiveParticipant, PacedClock
 from server.live_session import STATE_WORDS, LiveSession
 from server.study_records import FINAL, StudyPlan, StudyRecords
 from studies.session_log import SessionLog
 
 log = logging.getLogger(__name__)
 
-PUBLISH_EVERY = 3  # control steps (10 ms) per viewer frame: ~33 Hz
-STATUS_EVERY = 25  # control steps per status-panel refresh: 4 Hz
 FINISHED_LINGER = 600.0  # [s] the viewer stays up after the last episode, unless stopped earlier
 
 
@@ -55,8 +50,16 @@ class StudyLiveSession(LiveSession):
         queue_size: int = 256,
         world_config=None,
         finished_linger: float = FINISHED_LINGER,
+        clock=None,
+        feed=None,
+        viewer_factory=None,
     ):
-        super().__init__(self._make_world, name=name, viewer_port=viewer_port, queue_size=queue_size)
+        """`clock`: the session clock (default the real-time one); `feed`: a simulated participant whose
+        inputs go into this session's InputQueue as a person's would (the conformance test's)."""
+        super().__init__(
+            self._make_world, name=name, viewer_port=viewer_port, queue_size=queue_size,
+            viewer_factory=viewer_factory, clock=clock, feed=feed,
+        )  # fmt: skip
         self.plan, self.records = plan, records
         self.finished_linger = finished_linger
         self._world_config = world_config
@@ -64,24 +67,15 @@ class StudyLiveSession(LiveSession):
         self.outcome: str | None = None  # completed | aborted | failed
         self.learner_source = ""
         self.results: list[dict[str, Any]] = []
-        self._session = self._clock = self._participant = self._log = None
-        self._ready = threading.Event()
+        self._round_started = threading.Event()  # a paced session: the participant started the waiting round
         self._waiting = False
-        self._ticks = 0
 
     # -- control (any thread) -------------------------------------------------------------------------
-    def stop(self, timeout: float = 10.0) -> None:
-        self._stop.set()
-        session = self._session
-        if session is not None:
-            session.stop_requested.set()
-        super().stop(timeout)
-
     def ready(self) -> bool:
         """The participant starts the round they are waiting at; False when no round is waiting."""
         if not self._waiting:
             return False
-        self._ready.set()
+        self._round_started.set()
         return True
 
     # -- the session thread ---------------------------------------------------------------------------
@@ -101,12 +95,7 @@ class StudyLiveSession(LiveSession):
         return {"instructions": instructions, "on_ready": self.ready if self.plan.paced else None}
 
     def _loop(self) -> None:
-        while self.state == "ready" and not self._stop.is_set():
-            self._show_status()
-            self._wake.wait(0.2)
-        if self._stop.is_set():
-            return
-        self._run_study()
+        super()._loop()
         if self.outcome != "completed" or self._stop.is_set():
             return
         with self._lock:
@@ -115,29 +104,21 @@ class StudyLiveSession(LiveSession):
         self._show_status()
         self._stop.wait(self.finished_linger)
 
-    def _run_study(self) -> None:
+    def _run_session(self) -> None:
         from studies.recording.writer import SessionRecorder
-        from studies.session import Session
         from studies.session_log import LogRates
 
         world, plan, ps = self.world, self.plan, self.plan.schedule
         learner, self.learner_source = self.records.make_learner(plan)
-        self._participant = LiveParticipant(ps.code, self.inputs, self._wait_for_participant if plan.paced else None)
-        self._clock = PacedClock()
         metadata = self.records.metadata(plan, self.record, world, self.name)
         try:
             self.records.mark(self.record, "running")
             with SessionRecorder.open(self.record.mcap_path, metadata) as recorder:
-                self._log = _LiveLog(recorder, world, ps.code, plan.protocol.learner.kind, LogRates())
-                session = Session(
-                    world, learner, self._participant, ps, plan.protocol.scenario, self._log, self._clock,
-                    plan.seed, self._episode_ended, self._on_tick,
-                )  # fmt: skip
-                self._session = session
+                log_ = _LiveLog(recorder, world, ps.code, plan.protocol.learner.kind, LogRates())
+                wait = self._wait_for_participant if plan.paced else None
+                session = self._new_session(learner, ps, log_, plan.seed, self._episode_ended, wait)
                 if plan.resume_at is not None:
                     self._resume(session)
-                if self._stop.is_set():
-                    session.stop_requested.set()
                 session.run()
             cut_short = any(r.outcome == "stopped" for r in session.results)  # a stop in the last episode too
             self.outcome = "completed" if session.finished and not cut_short else "aborted"
@@ -157,48 +138,18 @@ class StudyLiveSession(LiveSession):
         session.resume(self.plan.resume_at)
         self._publish()
 
-    def _on_tick(self, world, status: str) -> None:
-        """After every control step (the Session's thread): counters, pause, 30 Hz frames, the panel."""
-        clock = self._clock
-        self._step_ms += 0.02 * ((time.perf_counter() - clock.resumed_at) * 1e3 - self._step_ms)
-        self.steps += 1
-        self.robot_status = status
-        session, participant = self._session, self._participant
-        self.rejected = session.dropped_inputs
-        self.applied = participant.taken - session.dropped_inputs
-        self.last_rejection = self._log.last_warning
-        self.late = clock.late_ticks
-        if self.state == "paused" and not self._stop.is_set():
-            self._hold(world)
-        self._ticks += 1
-        if self._ticks % PUBLISH_EVERY == 0:
-            t0 = time.perf_counter()
-            self._publish()
-            clock.frame_pending = True
-            self._publish_ms += 0.1 * ((time.perf_counter() - t0) * 1e3 - self._publish_ms)
-        if self._ticks % STATUS_EVERY == 0:
-            self._show_status()
-
-    def _hold(self, world) -> None:
-        """Paused: block here (the world is not stepped) until resumed or stopped; then re-anchor the clock."""
-        self._mark("paused")
-        self._publish()
-        self._show_status()
-        while self.state == "paused" and not self._stop.is_set():
-            self._wake.wait(0.2)
-        if not self._stop.is_set():
-            self._mark("running")
-        self._clock.start(float(world.data.time))
+    def _on_pause(self, status: str) -> None:
+        self._mark(status)
 
     def _wait_for_participant(self, episode) -> None:
         """A paced session: hold each episode, its world just reset, until the participant starts it."""
-        self._ready.clear()
+        self._round_started.clear()
         try:
             self._publish()  # the new round's scene
             self.viewer.show_ready(True)
             self._waiting = True
             self._show_status()
-            while not self._stop.is_set() and not (self._ready.is_set() and self.state == "running"):
+            while not self._stop.is_set() and not (self._round_started.is_set() and self.state == "running"):
                 if self.state == "paused":
                     self._hold(self.world)
                 self._stop.wait(0.05)

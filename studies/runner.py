@@ -8,7 +8,6 @@ up to the last flush and the sessions marked `recovered`.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import sys
@@ -16,7 +15,6 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import mujoco
 import numpy as np
 
 from sim.gl import check_rendering
@@ -26,9 +24,10 @@ from studies.clock import FastClock
 from studies.errors import StudiesError
 from studies.learners import make_learner
 from studies.protocol import Protocol, list_protocols, load_named, load_protocol
-from studies.recording.channels import RECORDING_FORMAT_VERSION
 from studies.recording.salvage import salvage
 from studies.recording.writer import SessionRecorder
+from studies.recording_metadata import model_hash as world_model_hash
+from studies.recording_metadata import recording_metadata
 from studies.rows import episode_row, study_name
 from studies.schedule import compile_schedule
 from studies.seeding import learner_rng, participant_rng
@@ -127,23 +126,8 @@ def run_protocol(
             db.update_session_status(srow.id, "running", mcap_path=str(mcap))
             if model_hash is None:
                 world.reset(protocol.scenario, 0)
-                model_hash = hashlib.sha256(world.scene_xml.xml.encode()).hexdigest()[:16]
-            metadata = {
-                "format_version": RECORDING_FORMAT_VERSION,
-                "session_id": str(srow.id),
-                "study": study.name,
-                "participant": ps.code,
-                "role": ps.role,
-                "condition": ps.group or "",
-                "protocol": protocol.name,
-                "protocol_version": protocol.version,
-                "protocol_hash": protocol.hash,
-                "seed": seed,
-                "scenario": protocol.scenario,
-                "learner": protocol.learner.kind,
-                "mujoco_version": mujoco.__version__,
-                "model_hash": model_hash,
-            }
+                model_hash = world_model_hash(world)
+            metadata = recording_metadata(protocol, seed, ps, study=study.name, session_id=srow.id, model=model_hash)
             with SessionRecorder.open(mcap, metadata) as recorder:
                 log = SessionLog(recorder, world, ps.code, protocol.learner.kind, rates or LogRates())
 

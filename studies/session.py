@@ -67,6 +67,7 @@ class Session:
         self.late_steps = 0
         self.dropped_inputs = 0
         self._obs = None  # the last observation: where a continuing episode picks up
+        self.last_observation = None  # the latest step's (images included): for the live session's monitors
 
     def resume(self, cursor: int) -> None:
         """Go on from schedule episode `cursor` in the world as it now is (restored from a checkpoint): a
@@ -122,7 +123,7 @@ class Session:
                 break
             inputs = self._valid(self.participant.poll(view), obs.time)
             step = self.learner.act(obs)
-            obs = self.world.step(step.command, inputs)
+            obs = self.last_observation = self.world.step(step.command, inputs)
             self.learner.update(obs)
             if inputs:
                 self.log.inputs(obs.time, inputs)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from waiting import wait_for
 
+from learning.hold_still import HoldStill
 from server.errors import SessionStartError, SessionStateError
 from server.input_queue import InputQueue
 from server.live_session import LiveSession
@@ -143,10 +144,11 @@ def test_a_failing_world_factory_is_reported():
 
 
 def test_a_crashing_step_fails_the_session_not_the_process():
-    def bad_step(world, inputs):
-        raise ZeroDivisionError("boom")
+    class CrashingRobot(HoldStill):  # free play's robot, failing at its first step
+        def act(self, frame):
+            raise ZeroDivisionError("boom")
 
-    s = LiveSession(katana_world(render=False), bad_step, name="crash", viewer_port=0).open()
+    s = LiveSession(katana_world(render=False), CrashingRobot, name="crash", viewer_port=0).open()
     s.start()
     wait_for(lambda: s.state == "failed")
     assert "boom" in s.status()["error"]

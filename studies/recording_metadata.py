@@ -1,0 +1,51 @@
+"""What a session's recording says about itself (its MCAP metadata), written once for both paths: a
+headless run (`studies.runner`) and a live study session (`server.study_records`)."""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Any
+
+import mujoco
+
+from studies.protocol import Protocol
+from studies.recording.channels import RECORDING_FORMAT_VERSION
+from studies.schedule import ParticipantSchedule
+
+
+def model_hash(world) -> str:
+    """The scene's MJCF, hashed (16 hex digits): a re-simulation checks it builds the same model."""
+    return hashlib.sha256(world.scene_xml.xml.encode()).hexdigest()[:16]
+
+
+def recording_metadata(
+    protocol: Protocol,
+    seed: int,
+    schedule: ParticipantSchedule,
+    *,
+    study: str,
+    session_id: int,
+    model: str,
+    role: str | None = None,
+    **extra: Any,
+) -> dict[str, Any]:
+    """The metadata of one session's recording. `model` is `model_hash(world)` of the world reset to the
+    protocol's scenario; `role` overrides the schedule's (a live pilot); `extra` adds keys (a live
+    session's `mode` and `live_session`)."""
+    return {
+        "format_version": RECORDING_FORMAT_VERSION,
+        "session_id": str(session_id),
+        **extra,
+        "study": study,
+        "participant": schedule.code,  # the schedule's code (a re-simulation finds the schedule by it)
+        "role": role or schedule.role,
+        "condition": schedule.group or "",
+        "protocol": protocol.name,
+        "protocol_version": protocol.version,
+        "protocol_hash": protocol.hash,
+        "seed": seed,
+        "scenario": protocol.scenario,
+        "learner": protocol.learner.kind,
+        "mujoco_version": mujoco.__version__,
+        "model_hash": model,
+    }
