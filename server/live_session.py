@@ -235,7 +235,7 @@ class LiveSession:
 
         self.world = self._world_factory()
         self.rules = InputRules.of_world(self.world)
-        self.robot = self.world.scenario.robot
+        self.robot = self.world.robot
         make_viewer = self._viewer_factory or SceneViewer
         self.viewer = make_viewer(describe(self.world), self.submit, port=self._viewer_port, **self._viewer_options())
         self._publish()
@@ -255,7 +255,7 @@ class LiveSession:
     def _run_session(self) -> None:
         """Free play: the hold-still robot, one open-ended episode in the world as it opened, no record."""
         world = self.world
-        schedule = free_play_schedule(bool(world.person.present))
+        schedule = free_play_schedule(bool(world.person_present))
         session = self._new_session(self._learner_factory(), schedule, NullLog(), seed=0)
         session.resume(0)  # the world as the factory made it: the episode continues it
         session.run()
@@ -308,7 +308,7 @@ class LiveSession:
             self._wake.wait(0.2)
         if not self._stop.is_set():
             self._on_pause("running")
-        self._clock.start(float(world.data.time))
+        self._clock.start(world.time)
 
     def _on_pause(self, status: str) -> None:
         """Paused or running again (a study session marks its database row)."""
@@ -319,15 +319,14 @@ class LiveSession:
         poses = world.poses()
         self._body_pos = {p.name: p.pos for p in poses}
         self.viewer.publish(poses)
-        self.viewer.show_presence(bool(world.person.present))  # a phase may bring the person to the table
-        d, grab = world.data, world.hand.grab
+        self.viewer.show_presence(bool(world.person_present))  # a phase may bring the person to the table
         self._snapshot = {
-            "sim_time": round(float(d.time), 4),
-            "joint_pos": {g.name: [round(float(v), 6) for v in d.qpos[g.qpos]] for g in world.index.groups.values()},
-            "held": list(grab.groups) if grab is not None else [],  # the robot's groups a person holds
-            "holding": grab.body if grab is not None else None,  # the body in the person's hand
-            "card_shown": bool(world.person.card_shown),
-            "present": bool(world.person.present),
+            "sim_time": round(world.time, 4),
+            "joint_pos": {g: [round(float(v), 6) for v in world.joint_positions(g)] for g in world.groups},
+            "held": list(world.held_groups),  # the robot's groups a person holds
+            "holding": world.holding,  # the body in the person's hand
+            "card_shown": bool(world.card_shown),
+            "present": bool(world.person_present),
         }
 
     def _show_status(self) -> None:

@@ -221,11 +221,11 @@ class StudyRecords:
     def metadata(plan: StudyPlan, record: SessionRecord, world, live_id: str) -> dict[str, Any]:
         """The recording's metadata, as a headless run writes it (`studies.recording_metadata`), and the
         live session's name; a pilot's role is `pilot`."""
-        from studies.recording_metadata import model_hash, recording_metadata
+        from studies.recording_metadata import recording_metadata
 
         return recording_metadata(
             plan.protocol, plan.seed, plan.schedule, study=plan.study_name, session_id=record.session_id,
-            model=model_hash(world), role=PILOT if plan.pilot else None, live_session=live_id, mode="live",
+            model=world.model_hash, role=PILOT if plan.pilot else None, live_session=live_id, mode="live",
         )  # fmt: skip
 
     # -- after a crash ------------------------------------------------------------------------------------

@@ -3,7 +3,6 @@ headless run (`studies.runner`) and a live study session (`server.study_records`
 
 from __future__ import annotations
 
-import hashlib
 from typing import Any
 
 import mujoco
@@ -11,11 +10,6 @@ import mujoco
 from studies.protocol import Protocol
 from studies.recording.channels import RECORDING_FORMAT_VERSION
 from studies.schedule import ParticipantSchedule
-
-
-def model_hash(world) -> str:
-    """The scene's MJCF, hashed (16 hex digits): a re-simulation checks it builds the same model."""
-    return hashlib.sha256(world.scene_xml.xml.encode()).hexdigest()[:16]
 
 
 def recording_metadata(
@@ -29,7 +23,7 @@ def recording_metadata(
     role: str | None = None,
     **extra: Any,
 ) -> dict[str, Any]:
-    """The metadata of one session's recording. `model` is `model_hash(world)` of the world reset to the
+    """The metadata of one session's recording. `model` is `world.model_hash` of the world reset to the
     protocol's scenario; `role` overrides the schedule's (a live pilot); `extra` adds keys (a live
     session's `mode` and `live_session`)."""
     return {

@@ -26,7 +26,6 @@ from studies.learners import make_learner
 from studies.protocol import Protocol, list_protocols, load_named, load_protocol
 from studies.recording.salvage import salvage
 from studies.recording.writer import SessionRecorder
-from studies.recording_metadata import model_hash as world_model_hash
 from studies.recording_metadata import recording_metadata
 from studies.rows import episode_row, study_name
 from studies.schedule import compile_schedule
@@ -126,7 +125,7 @@ def run_protocol(
             db.update_session_status(srow.id, "running", mcap_path=str(mcap))
             if model_hash is None:
                 world.reset(protocol.scenario, 0)
-                model_hash = world_model_hash(world)
+                model_hash = world.model_hash
             metadata = recording_metadata(protocol, seed, ps, study=study.name, session_id=srow.id, model=model_hash)
             with SessionRecorder.open(mcap, metadata) as recorder:
                 log = SessionLog(recorder, world, ps.code, protocol.learner.kind, rates or LogRates())
