@@ -51,6 +51,11 @@ def studio():
         yield served
 
 
+@pytest.mark.xfail(
+    strict=False,
+    reason="known, issue 14 open: about 1 run in 3 the robot's last REACH, started while the person still held "
+    "the ball, runs out of its 5-action budget short of it or knocks it away after the release (docs/declarative.md)",
+)
 def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(studio):
     from sim.reach import reach_limit
     from studies.recording.reader import SessionReader

@@ -109,7 +109,9 @@ def test_link_consent_instructions_session_completion_code(tmp_path):
         client.cookies.clear()
         join_and_consent(client, STUDY, pid="bbbbbbbbbbbbbbbbbbbbbbb2")
         sid2, _, _ = live_of(client, client.post(f"/study/{STUDY}/session").json()["viewer"])
-        study = wait_for(lambda: study_status(client, sid2)["study"], what="the second session")
+        # The learner is made by the session's thread as it starts: wait for it rather than read too early.
+        second = lambda: (s := study_status(client, sid2)["study"])["learner_state"] and s  # noqa: E731
+        study = wait_for(second, what="the second session's learner")
         assert study["participant"] == "P02"
         assert study["learner_state"] == f"carried over from P01 (session {row.id}, completed)"
         client.post(f"/api/sessions/{sid2}/stop", headers=EXP)
