@@ -27,14 +27,16 @@ from typing import Any
 from learning.hold_still import HoldStill
 from server.errors import SessionStartError, SessionStateError
 from server.input_queue import InputQueue
-from server.input_rules import InputRules
 from server.live_pacing import LiveParticipant, PacedClock
+from sim.input_rules import InputRules
 from sim.inputs import HumanInput
 from sim.observation import Observation
 from studies.free_play import NullLog, free_play_schedule
 from studies.session import Session
 
 log = logging.getLogger(__name__)
+
+PUBLISHED_POSE_SLACK = 0.15  # [m]: a body may have moved since its last published position
 
 STATES = ("opening", "ready", "running", "paused", "finished", "stopped", "failed")
 PUBLISH_EVERY = 3  # control steps (10 ms) per viewer frame: ~33 Hz
@@ -145,10 +147,12 @@ class LiveSession:
 
     # -- inputs (any thread) --------------------------------------------------------------------------
     def check_input(self, event: HumanInput) -> None:
-        """Raise InvalidInputError now for an input the world would refuse (see InputRules)."""
+        """Raise InvalidInputError now for an input the world would refuse: its own rules (`World.rules`),
+        a grab point checked against the last published positions. Whether a drag follows a grab is
+        left to the session thread, which knows."""
         if self.rules is None:
             raise SessionStateError(f"session {self.name} is {self.state}")
-        self.rules.check(event, self._body_pos)
+        self.rules.check(event, self._body_pos.get, slack=PUBLISHED_POSE_SLACK)
 
     def submit(self, event: HumanInput) -> bool:
         """Queue an input for the session thread; False when the queue refused it."""
@@ -234,7 +238,7 @@ class LiveSession:
         from server.viewer import SceneViewer, describe
 
         self.world = self._world_factory()
-        self.rules = InputRules.of_world(self.world)
+        self.rules = self.world.rules
         self.robot = self.world.robot
         make_viewer = self._viewer_factory or SceneViewer
         self.viewer = make_viewer(describe(self.world), self.submit, port=self._viewer_port, **self._viewer_options())

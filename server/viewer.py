@@ -70,7 +70,7 @@ class _Node:
 
 def describe(world) -> SceneDescription:
     """The SceneDescription of a reset `sim.world.World` (call from the thread that owns it)."""
-    from sim.world import BUTTONS
+    from sim.input_rules import BUTTONS
 
     static = world.static_bodies()
     robot = world.robot

@@ -15,7 +15,8 @@ import numpy as np
 from sim.accessors import WorldAccessors, scene_geometry
 from sim.cameras import CameraRig
 from sim.errors import InvalidCommandError, InvalidInputError
-from sim.inputs import Drag, Grab, HideCard, HumanInput, Presence, Press, Release, ShowCard
+from sim.input_rules import BUTTONS, InputRules, unit_quat
+from sim.inputs import Drag, Grab, HideCard, HumanInput, Press, Release, ShowCard
 from sim.interaction import HumanHand
 from sim.model_index import ModelIndex
 from sim.models.katana import IR_RANGE
@@ -24,9 +25,6 @@ from sim.observation import Observation
 from sim.scenarios import Scenario, get_scenario
 
 STATE_VERSION = 1
-WORKSPACE_RADIUS = 4.0  # a grab target further than this from the origin is absurd [m]
-CARD_COLOURS = ("white",)
-BUTTONS = {"katana": ("gripper",), "dexter": ()}
 Command = Mapping[str, "np.ndarray | list[float] | tuple[float, ...]"]
 
 
@@ -72,6 +70,7 @@ class World(WorldAccessors):
         self.scenario: Scenario | None = None
         self.model: mujoco.MjModel | None = None
         self.data: mujoco.MjData | None = None
+        self.rules: InputRules | None = None  # what it accepts from a person: set with the scene
         self._n_substeps = max(1, round(self.config.control_dt / 0.002))
 
     # -- lifecycle ------------------------------------------------------------------------------------
@@ -117,6 +116,7 @@ class World(WorldAccessors):
         self.data = mujoco.MjData(self.model)
         self.scenario = spec
         self.index = ModelIndex(self.model, scene, tuple(spec.objects))
+        self.rules = InputRules(spec.robot, self.grabbable(), BUTTONS[spec.robot])
         self.hand = HumanHand(self.model, self.data, self.config.leash, self.config.teach_damping)
         c = self.config
         self.rig = CameraRig(self.model, scene.cameras, c.image_width, c.image_height)
@@ -189,52 +189,28 @@ class World(WorldAccessors):
         self._validate_input(event, self.hand.grab is not None if grabbing is None else grabbing)
 
     def _validate_input(self, event: HumanInput, grabbing: bool):
-        """Check one input and return the closure that applies it (nothing changes until all are valid)."""
+        """Check one input (`self.rules`) and return the closure that applies it (nothing changes until
+        all are valid)."""
+        self.rules.check(event, self.body_position, grabbing)
         if isinstance(event, Grab):
-            if event.body not in self.index.body_radius:
-                raise InvalidInputError(f"cannot grab {event.body!r}; grabbable bodies: {sorted(self.index.grabbable)}")
-            point, target = _finite3(event.point, "grab point"), _finite3(event.target, "grab target")
-            _within_workspace(target)
-            bid = self.model.body(event.body).id
-            reach = self.index.body_radius[event.body] + 0.05
-            if np.linalg.norm(point - self.data.xpos[bid]) > reach:
-                raise InvalidInputError(
-                    f"grab point {point.tolist()} is not on {event.body!r} (more than {reach:.3f} m from it)"
-                )
+            point, target = np.asarray(event.point, dtype=float), np.asarray(event.target, dtype=float)
             groups = self.index.teach_groups.get(event.body, ())
             acts, qadr = self.index.joints_of(groups)
-            quat = _unit_quat(event.orientation)
+            quat = unit_quat(event.orientation)
             return lambda: self.hand.start(event.body, point, target, groups, acts, qadr, quat)
         if isinstance(event, Drag):
-            target = _finite3(event.target, "drag target")
-            _within_workspace(target)
-            if not grabbing:
-                raise InvalidInputError("drag without a grab: send Grab(body, point, target) first")
-            quat = _unit_quat(event.orientation)
+            target, quat = np.asarray(event.target, dtype=float), unit_quat(event.orientation)
             return lambda: self.hand.move(target, quat)
         if isinstance(event, Release):
             return self.hand.stop
         if isinstance(event, ShowCard):
-            if event.colour not in CARD_COLOURS:
-                raise InvalidInputError(f"no {event.colour!r} card; cards: {list(CARD_COLOURS)}")
             return lambda: setattr(self.person, "card_shown", True)
         if isinstance(event, HideCard):
             return lambda: setattr(self.person, "card_shown", False)
         if isinstance(event, Press):
-            buttons = BUTTONS[self.scenario.robot]
-            if event.button not in buttons:
-                raise InvalidInputError(
-                    f"no button {event.button!r} on {self.scenario.robot}; buttons: {list(buttons)}"
-                )
             until = self.data.time + self.config.button_hold
             return lambda: self.person.button_until.__setitem__(event.button, until)
-        if isinstance(event, Presence):
-            if not isinstance(event.present, bool):
-                raise InvalidInputError(f"presence must be true or false, got {event.present!r}")
-            return lambda: setattr(self.person, "present", event.present)
-        raise InvalidInputError(
-            f"unknown input {event!r}; inputs: Grab, Drag, Release, ShowCard, HideCard, Press, Presence"
-        )
+        return lambda: setattr(self.person, "present", event.present)  # Presence: the rules allow no other
 
     def set_person_present(self, present: bool) -> None:
         """The person steps up to the table or away, seen from the next step on (not an input: a
@@ -365,32 +341,3 @@ def _satisfy_joint_couplings(m: mujoco.MjModel, d: mujoco.MjData) -> None:
             driver = d.qpos[m.jnt_qposadr[m.eq_obj2id[e]]]
             d.qpos[m.jnt_qposadr[m.eq_obj1id[e]]] = c[0] + c[1] * driver + c[2] * driver**2
 
-
-def _finite3(value, what: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{what} must be three numbers [m], got {value!r}") from None
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise InvalidInputError(f"{what} must be three finite numbers [m], got {value!r}")
-    return arr
-
-
-def _unit_quat(value) -> np.ndarray | None:
-    """A held orientation: None, or four finite numbers of unit norm (wxyz), normalised."""
-    if value is None:
-        return None
-    try:
-        q = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"orientation must be a wxyz quaternion, got {value!r}") from None
-    if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-3:
-        raise InvalidInputError(f"orientation must be four finite numbers of unit norm (wxyz), got {value!r}")
-    return q / np.linalg.norm(q)
-
-
-def _within_workspace(target: np.ndarray) -> None:
-    if np.linalg.norm(target) > WORKSPACE_RADIUS:
-        raise InvalidInputError(
-            f"target {target.tolist()} is {np.linalg.norm(target):.2f} m from the robot; at most {WORKSPACE_RADIUS} m"
-        )

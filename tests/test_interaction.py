@@ -123,6 +123,26 @@ def test_bad_inputs_raise_typed_errors_and_leave_the_state_untouched(world, even
     assert _state_bytes(world) == before
 
 
+def test_the_early_check_is_the_worlds_own_rules(world):
+    """The API's early 422 uses the world's rules (`World.rules`): the same refusals, the same words; it
+    leaves a drag's grab to the world (not known early) and widens the reach for stale positions."""
+    world.reset("dexter_table", 0, placement={"ball": (1.0, 0.0)})
+    ball = tuple(world.body_position("ball"))
+    for event in (Grab("table", ball, ball), ShowCard("red"), Press("gripper"), Presence("yes")):
+        with pytest.raises(InvalidInputError) as early:
+            world.rules.check(event)
+        with pytest.raises(InvalidInputError) as applied:
+            world.step(inputs=[event])
+        assert str(early.value) == str(applied.value)
+    world.rules.check(Drag(ball))  # grab unknown: allowed early ...
+    with pytest.raises(InvalidInputError, match="without a grab"):
+        world.rules.check(Drag(ball), grabbing=False)  # ... refused where it is known
+    off = (ball[0], ball[1], ball[2] + world.rules.grabbable["ball"] + 0.1)
+    with pytest.raises(InvalidInputError, match="not on 'ball'"):
+        world.rules.check(Grab("ball", off, off), world.body_position)
+    world.rules.check(Grab("ball", off, off), world.body_position, slack=0.15)
+
+
 @pytest.mark.parametrize(
     "command, match",
     [
