@@ -16,7 +16,7 @@ sessions of the same kind, participants' from participants', pilots' from pilots
 
 The database opens on first use (a studio that only runs free-play sessions never creates one). When it
 opens, recordings of this studio that a crash left `running` or `paused` are salvaged and their sessions
-marked `recovered`, as `dyad run` does for its own.
+marked `recovered` (`studies.recovery`, as `dyad run` does for its own).
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from typing import Any
 
 from studies.checkpoint import Checkpoint
 from studies.protocol import Protocol
+from studies.recovery import recover_interrupted
 from studies.rows import episode_row, study_name
 from studies.schedule import ParticipantSchedule, participant_code
 from studies.seeding import learner_rng
@@ -98,7 +99,9 @@ class StudyRecords:
                 from studies.storage import open_database
 
                 self._db = open_database(self.database_url)
-                self._recover(self._db)
+                for r in recover_interrupted(self._db, self.recordings):
+                    what = "recovered interrupted live session %s: %d messages in %s"
+                    log.warning(what, r.session_id, r.messages, r.mcap)
             return self._db
 
     def close(self) -> None:
@@ -227,18 +230,3 @@ class StudyRecords:
             plan.protocol, plan.seed, plan.schedule, study=plan.study_name, session_id=record.session_id,
             model=world.model_hash, role=PILOT if plan.pilot else None, live_session=live_id, mode="live",
         )  # fmt: skip
-
-    # -- after a crash ------------------------------------------------------------------------------------
-    def _recover(self, db) -> None:
-        """Salvage this studio's recordings left `running`/`paused` by a dead process; mark them recovered."""
-        from studies.recording.salvage import salvage
-
-        mine = self.recordings.resolve()
-        for status in ("running", "paused"):
-            for row in db.sessions_with_status(status):
-                path = Path(row.mcap_path) if row.mcap_path else None
-                if path is None or path.parent != mine:
-                    continue  # not one of this studio's live sessions
-                messages = salvage(path).messages_recovered if path.exists() else 0
-                db.update_session_status(row.id, "recovered")
-                log.warning("recovered interrupted live session %s: %d messages in %s", row.id, messages, path)

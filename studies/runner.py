@@ -2,8 +2,8 @@
 
 `run_protocol` writes, under the output folder: one MCAP file per session, the SQLite database
 (`dyad.db`), a checkpoint per session (`checkpoints/`), and `summary.json`. At start it salvages what
-an interrupted earlier run left behind (sessions still marked running): their MCAP files are repaired
-up to the last flush and the sessions marked `recovered`.
+an interrupted earlier run left behind (`studies.recovery`): their MCAP files are repaired up to the
+last flush and the sessions marked `recovered`.
 """
 
 from __future__ import annotations
@@ -24,9 +24,9 @@ from studies.clock import FastClock
 from studies.errors import StudiesError
 from studies.learners import make_learner
 from studies.protocol import Protocol, list_protocols, load_named, load_protocol
-from studies.recording.salvage import salvage
 from studies.recording.writer import SessionRecorder
 from studies.recording_metadata import recording_metadata
+from studies.recovery import recover_interrupted
 from studies.rows import episode_row, study_name
 from studies.schedule import compile_schedule
 from studies.seeding import learner_rng, participant_rng
@@ -59,20 +59,6 @@ def check_seed(seed: object) -> None:
         raise StudiesError(f"--seed must be an integer >= 0 (numpy SeedSequence entropy), not {seed!r}")
 
 
-def recover_interrupted(db, out: Path) -> list[dict[str, Any]]:
-    """Salvage the MCAP files of sessions a crash left 'running' and mark those sessions recovered."""
-    recovered = []
-    for row in db.sessions_with_status("running"):
-        report = None
-        if row.mcap_path and Path(row.mcap_path).exists():
-            report = salvage(row.mcap_path)
-        db.update_session_status(row.id, "recovered")
-        recovered.append(
-            {"session": row.id, "mcap": row.mcap_path, "messages": getattr(report, "messages_recovered", 0)}
-        )
-    return recovered
-
-
 def run_protocol(
     protocol_ref: str,
     seed: int | None,
@@ -96,12 +82,8 @@ def run_protocol(
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     db = open_database(f"sqlite:///{(out / 'dyad.db').resolve()}")
     try:
-        recovered = recover_interrupted(db, out)
-        for r in recovered:
-            print(
-                f"recovered interrupted session {r['session']}: {r['messages']} messages in {r['mcap']}",
-                file=sys.stderr,
-            )
+        for r in recover_interrupted(db):
+            print(f"recovered interrupted session {r.session_id}: {r.messages} messages in {r.mcap}", file=sys.stderr)
         plan = schedule.participants
         if participants is not None:
             plan = plan[:participants]

@@ -181,12 +181,12 @@ def test_kill_9_mid_run_is_salvaged_at_the_next_start(tmp_path):
     assert not is_finished(mcap)
     wall_written = mcap.stat().st_mtime
     # the next start salvages it (run just one participant with a tiny protocol in the same folder)
-    from studies.runner import recover_interrupted
+    from studies.recovery import recover_interrupted
 
     db = open_database(f"sqlite:///{out / 'dyad.db'}")
     try:
-        (report,) = recover_interrupted(db, out)
-        assert db.get_session(report["session"]).status == "recovered"
+        (report,) = recover_interrupted(db)
+        assert db.get_session(report.session_id).status == "recovered" and report.mcap == mcap.resolve()
     finally:
         db.close()
     assert is_finished(mcap)
