@@ -92,6 +92,17 @@ def _resim(args: argparse.Namespace) -> int:
     return resimulate_main(args.file, args.out, args.config, args.protocol)
 
 
+EXPORT_FORMATS = ("lerobot", "bids", "parquet")  # studies.export.FORMATS, named here so --help imports nothing
+
+
+def _export(args: argparse.Namespace) -> int:
+    from studies.export import export
+
+    export(args.source, args.format, args.out, study=args.study)
+    print(f"{args.format}: {args.source} exported to {args.out}")
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, with a bad argument said in one line like every other error: `dyad run: ... (see ...)`."""
 
@@ -159,6 +170,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--protocol", default=None, metavar="FILE.toml", help="the recorded protocol's file, when not found by name"
     )
     p.set_defaults(func=_resim)
+    p = sub.add_parser("export", help="a run, sweep or study as a LeRobot v3 dataset, BIDS tables or Parquet tables")
+    p.add_argument("source", metavar="SOURCE", help="a `dyad run` or `dyad serve` folder, a folder of them, or a study")
+    p.add_argument("--format", required=True, choices=EXPORT_FORMATS, help="lerobot, bids or parquet")
+    p.add_argument("--out", required=True, help="a new or empty folder for the export")
+    p.add_argument("--study", default=None, help="study id or name (default: every study of the folder)")
+    p.set_defaults(func=_export)
     return parser
 
 
