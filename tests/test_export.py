@@ -256,6 +256,12 @@ def test_cli_exports_and_refuses_a_bad_source_or_out_in_one_line_writing_nothing
     assert "lerobot, bids, parquet" in capsys.readouterr().err.replace("'", "")
 
 
+def test_the_command_line_offers_every_export_format():
+    from server.cli import EXPORT_FORMATS
+
+    assert tuple(FORMATS) == EXPORT_FORMATS
+
+
 def test_the_lerobot_package_loads_the_dataset_where_it_is_installed(exported):
     """The documented extra check: `pip install lerobot`, then this test runs instead of skipping."""
     datasets = pytest.importorskip("lerobot.datasets.lerobot_dataset")

@@ -21,12 +21,13 @@ from pathlib import Path
 from typing import Any
 
 from studies.export.source import ExportSource
-from studies.export.table_writer import TableWriter
+from studies.export.table_writer import ROW_GROUP_ROWS, TableWriter
 from studies.recording import channels as ch
 from studies.recording.reader import SessionReader, decode_frame_transforms, proto_fields
 
 LOG_FIELDS = {2: "level", 3: "message", 4: "name"}  # foxglove.Log: timestamp = 1, level, message, name, file, line
 IMAGE_FIELDS = {2: "data", 3: "format", 4: "frame"}  # foxglove.CompressedImage
+IMAGE_ROW_GROUP_ROWS = 256  # encoded images and scenes run to kilobytes a row: fewer to a row group
 
 
 def table_name(topic: str) -> str:
@@ -119,7 +120,8 @@ def export_parquet(source: ExportSource, out: Path) -> dict[str, int]:
                             if msg.topic in schemas
                             else ("camera" if ch.is_camera_topic(msg.topic) else "other")
                         )
-                        writer = writers[name] = TableWriter(out / f"{name}.parquet", schemas[kind], meta)
+                        rows = IMAGE_ROW_GROUP_ROWS if kind in ("camera", "other") else ROW_GROUP_ROWS
+                        writer = writers[name] = TableWriter(out / f"{name}.parquet", schemas[kind], meta, rows)
                     key = {"session": s.key, "t": msg.t, "log_time_ns": round(msg.t * 1e9)}
                     for row in _rows(msg.topic, key, msg):
                         writer.add(row)
