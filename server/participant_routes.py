@@ -12,18 +12,17 @@ import secrets
 import threading
 import time
 from collections import deque
-from typing import Annotated, Literal
+from typing import Annotated
 
 from fastapi import APIRouter, Depends, FastAPI, Path, Query, Request
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
-from pydantic import BaseModel, ConfigDict, Field
 
 from server.auth import new_participant_token, token_hash
+from server.schemas import ConsentIn, Ident, WithdrawIn
 from server.study_participants import StudyInfo, StudyParticipants, StudyPathError
 from web.pages import Markup, notice, paragraphs, render
 
 COOKIE = "dyad_study"
-Ident = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")]  # Prolific ids are 24 hex digits
 StudyName = Annotated[str, Path(pattern=r"^[a-z0-9][a-z0-9_-]{0,63}$", description="the study's protocol name")]
 _PAGE = {"Cache-Control": "no-store", "Referrer-Policy": "no-referrer", "X-Frame-Options": "DENY"}
 
@@ -135,17 +134,6 @@ def _by_prolific_id(studies: StudyParticipants, info: StudyInfo, pid: str, sessi
     return found[-1] if found else None
 
 
-class ConsentIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    accept: Literal[True]
-    version: str = Field(min_length=1, max_length=64)
-    text_hash: str = Field(pattern=r"^[0-9a-f]{64}$")
-    PROLIFIC_PID: Ident | None = None
-    STUDY_ID: Ident | None = None
-    SESSION_ID: Ident | None = None
-
-
 @router.post("/consent", summary="Accept the consent text shown: assigns a slot, stores the consent record")
 def consent(request: Request, study: StudyName, studies: Service, body: ConsentIn):
     info = studies.study(study)
@@ -204,11 +192,6 @@ def complete(request: Request, study: StudyName, studies: Service):
 def status(request: Request, study: StudyName, studies: Service):
     info = studies.study(study)
     return studies.progress(studies.enrollment(info, _token(request)))
-
-
-class WithdrawIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    confirm: Literal[True]
 
 
 @router.post("/withdraw", summary="Withdraw: delete every row and file of the participant")

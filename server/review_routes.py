@@ -15,14 +15,14 @@ from __future__ import annotations
 
 import asyncio
 import json
-from typing import Annotated, Literal
+from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Request
 from fastapi.responses import HTMLResponse, PlainTextResponse
-from pydantic import BaseModel, Field
 from starlette.websockets import WebSocket
 
 from server.relay import _PAGE_HEADERS, _POINT_AT_RELAY, deny, origin_allowed, relay, viser_client_html
+from server.schemas import AnnotationIn
 
 router = APIRouter(tags=["review"])
 VIEW_GRACE_S = 30.0  # how long a view outlives its page's websocket
@@ -98,15 +98,6 @@ async def annotations_csv(request: Request, session_id: SessionNumber, reviewer:
     rows = await asyncio.to_thread(source.annotations.db.annotations_of, session_id, reviewer)
     headers = {"Content-Disposition": f'attachment; filename="session{session_id}_annotations.csv"'}
     return PlainTextResponse(to_csv(rows), media_type="text/csv", headers=headers)
-
-
-class AnnotationIn(BaseModel):
-    reviewer: str = Field(min_length=1, max_length=64)
-    kind: Literal["bookmark", "interval"]
-    start_s: float = Field(ge=0, allow_inf_nan=False)
-    end_s: float | None = Field(None, ge=0, allow_inf_nan=False)
-    code: str | None = Field(None, max_length=64)
-    note: str = Field("", max_length=2000)
 
 
 @router.post("/api/recordings/{session_id}/annotations", status_code=201)

@@ -16,6 +16,7 @@ from sim.inputs import Drag, Grab, HideCard, HumanInput, Presence, Press, Releas
 Finite = Annotated[float, Field(allow_inf_nan=False, ge=-1e6, le=1e6)]
 Vec3 = tuple[Finite, Finite, Finite]
 Name = Annotated[str, Field(min_length=1, max_length=64)]
+Ident = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")]  # Prolific ids are 24 hex digits
 SESSION_ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
 API_VERSION = "1"
 
@@ -159,6 +160,33 @@ class Health(BaseModel):
 
 class Problem(BaseModel):
     detail: Any
+
+
+# -- the study path (server/participant_routes.py) ----------------------------------------------------
+class ConsentIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    accept: Literal[True]
+    version: str = Field(min_length=1, max_length=64)
+    text_hash: str = Field(pattern=r"^[0-9a-f]{64}$")
+    PROLIFIC_PID: Ident | None = None
+    STUDY_ID: Ident | None = None
+    SESSION_ID: Ident | None = None
+
+
+class WithdrawIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    confirm: Literal[True]
+
+
+# -- review (server/review_routes.py) -----------------------------------------------------------------
+class AnnotationIn(BaseModel):
+    reviewer: str = Field(min_length=1, max_length=64)
+    kind: Literal["bookmark", "interval"]
+    start_s: float = Field(ge=0, allow_inf_nan=False)
+    end_s: float | None = Field(None, ge=0, allow_inf_nan=False)
+    code: str | None = Field(None, max_length=64)
+    note: str = Field("", max_length=2000)
 
 
 def clean_errors(errors) -> list[dict]:
