@@ -239,8 +239,12 @@ class Reach(Action):
     would knock the ball, and their touch is not the grasp's). An arm far from that posture (more
     than `ready_distance` [rad] on a joint, e.g. hanging straight at the zero pose, a singularity from
     which the Cartesian descent folds the elbow backwards into its limits) first moves to it in joint
-    space; a hand already at the ball goes straight to the final stage (a second REACH does not pull
-    back and brush the ball). Predicate: - without an object position, 0 while moving, 1 when
+    space, unless its hand is already within `ready_radius` [m] of the ball (stretched towards it, or
+    towards where it last saw it: the swing back would cost seconds and sweep the table where a person
+    is putting the ball down); a hand already at the ball goes straight to the final stage (a second
+    REACH does not pull back and brush the ball). A ball seen to move by more than `approach` [m] during
+    the final stage (a person set it down elsewhere) sends the hand back to the approach stage, towards
+    where it now lies. Predicate: - without an object position, 0 while moving, 1 when
     converged at the ball or stalled at full stretch short of it."""
 
     name = "reach"
@@ -253,6 +257,7 @@ class Reach(Action):
         posture=(0.0, 0.5, 0.0, 2.2, 0.0, -0.5, 0.0),
         preshape=(0.0, 0.0, 0.0, 0.0),
         ready_distance: float = 0.6,
+        ready_radius: float = 0.45,
         approach: float = 0.10,
         final: float = 0.025,
         dt: float = 0.01,
@@ -260,7 +265,8 @@ class Reach(Action):
         super().__init__()
         self.kinematics, self.offset, self.dt = kinematics, np.asarray(offset, float), dt
         self.posture, self.preshape = np.asarray(posture, float), np.asarray(preshape, float)
-        self.ready_distance, self.approach, self.final = ready_distance, approach, final
+        self.ready_distance, self.ready_radius = ready_distance, ready_radius
+        self.approach, self.final = approach, final
         self.open_tolerance = 0.15  # [rad] on each finger: the preshape is reached
 
     def _ball(self, ctx):
@@ -311,9 +317,11 @@ class Reach(Action):
         self.ready = JointPositionController("ready", arm, self.posture, QuiescenceDetector(self.dt, 0.5 * 0.15**2))
         self._far = np.abs(np.asarray(ctx.frame.joint_pos[arm], float) - self.posture).max() > self.ready_distance
         ball = self._ball(ctx)
+        self._final_ball = None  # where the ball was seen when the final stage began
         if ball is not None and self.kinematics is not None:
-            hand = self.stages[1].superior.subordinate.grasp_point(ctx)
-            if np.linalg.norm(hand - ball) < self.approach + 0.03:  # already at the ball: no swing back
+            gap = np.linalg.norm(self.stages[1].superior.subordinate.grasp_point(ctx) - ball)
+            self._far = self._far and gap > self.ready_radius
+            if gap < self.approach + 0.03:  # already at the ball: no swing back
                 self._far, self.controller = False, self.stages[1]
         self._opening = True
         return {f"{self.side}_hand": self.preshape.copy()}
@@ -340,14 +348,24 @@ class Reach(Action):
                 return {} if out is None else {self.arm: out[0]}
             self.ready.stop()
             self.controller.start()
+        if self.controller is self.stages[1]:
+            ball = self._ball(ctx)
+            if self._final_ball is None:
+                self._final_ball = ball
+            elif ball is not None and np.linalg.norm(ball - self._final_ball) > self.approach:
+                self._switch(self.stages[0])  # the ball was moved: approach it where it now lies
         out = self.controller.step(ctx)
         self.predicate = self.controller.predicate
         if self.controller is self.stages[0] and self.predicate is P.CONVERGED:
-            self.controller.stop()  # at the approach point (or as near as the arm gets): on to the ball
-            self.controller = self.stages[1]
-            self.controller.start()
+            self._switch(self.stages[1])  # at the approach point (or as near as the arm gets): on to the ball
             self.predicate = P.DESCENDING
         return {} if out is None else {self.arm: out[0]}
+
+    def _switch(self, stage: Composite) -> None:
+        self.controller.stop()
+        self.controller = stage
+        self.controller.start()
+        self._final_ball = None
 
     def stop(self):
         super().stop()

@@ -51,11 +51,6 @@ def studio():
         yield served
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known, issue 14 open: about 1 run in 3 the robot's last REACH, started while the person still held "
-    "the ball, runs out of its 5-action budget short of it or knocks it away after the release (docs/declarative.md)",
-)
 def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(studio):
     from sim.reach import reach_limit
     from studies.recording.reader import SessionReader
@@ -92,8 +87,10 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
             x1, y1 = project(ball - DRAG_M * right, camera, canvas["width"], canvas["height"])
             ox, oy = canvas["x"], canvas["y"]
             within = lambda: live.body_positions()["ball"][0] < reach - 0.1  # noqa: E731
-            # The person watches the ball and stops their hand once it is within reach.
-            drag(page, (ox + x0, oy + y0), [(ox + x1, oy + y1)], steps=20, pause=0.05, until=within)
+            # The person watches the ball and stops their hand once it is within reach. Eight moves: in
+            # the headless browser each takes 0.4-0.9 s (its software renderer draws a frame per move),
+            # so even eight make a hand-over of 3-7 s, slower than a person's.
+            drag(page, (ox + x0, oy + y0), [(ox + x1, oy + y1)], steps=8, pause=0.05, until=within)
             wait_for(lambda: live.status()["holding"] == "ball", what="the grab to reach the world")
             wait_for(within, what=f"the ball to come within reach (at {live.body_positions()['ball']})")
             page.mouse.up()
@@ -107,7 +104,7 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
             # The trial ends (the learner's outcome: a grasp, or its action budget) and the session with it.
             # Meanwhile the robot's hand goes to where the ball now lies (it saw it there).
             trial_over = lambda: len(live.status()["study"]["results"]) == 2  # noqa: E731
-            wait_for(trial_over, 30, "the stage-3 trial to end")
+            wait_for(trial_over, 120, "the stage-3 trial to end")  # up to 40 s of the robot's time
         finally:
             page.close()
     study = live.status()["study"]
