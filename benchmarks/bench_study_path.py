@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from study_path_helpers import EXP, studio  # noqa: E402
 
-from studies.protocol import load_protocol  # noqa: E402
+from studies.protocols.protocol import load_protocol  # noqa: E402
 
 STUDY = "study_groups"
 

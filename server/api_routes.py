@@ -66,7 +66,7 @@ def scenarios(who: Experimenter) -> list[dict[str, str]]:
 def protocols(who: Experimenter, sessions: Registry) -> list[ProtocolInfo]:
     """The protocols a study session can run (built-in, and the lab's folder if configured)."""
     from studies.errors import ProtocolError
-    from studies.protocol import load_protocol
+    from studies.protocols.protocol import load_protocol
 
     out = []
     for name, path in sessions.protocols().items():

@@ -1,6 +1,6 @@
 """Assignment of participants who join through a study link to slots of the protocol's compiled schedule.
 
-A slot is one participant of the schedule (`studies.schedule`): its role, its group (the protocol's
+A slot is one participant of the schedule (`studies.protocols.schedule`): its role, its group (the protocol's
 counterbalancing: latin square, random or none) and its phase order. The counterbalancing is already in
 the slots; assignment decides which free slot a newcomer takes so that the cells (role × group) fill
 evenly, counting only **completed** sessions:
@@ -25,7 +25,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from studies.schedule import ParticipantSchedule
+from studies.protocols.schedule import ParticipantSchedule
 
 HOLDING = ("consented", "running")
 

@@ -33,7 +33,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _protocols(args: argparse.Namespace) -> int:
-    from studies.protocol import list_protocols, load_named
+    from studies.protocols.protocol import list_protocols, load_named
 
     for name in list_protocols():
         p = load_named(name)

@@ -88,7 +88,7 @@ def list_studies(request: Request, who: Experimenter) -> list[dict[str, Any]]:
 def _current_hashes(files: dict[str, FilePath]) -> dict[str, str]:
     """Protocol name -> the hash of its file now (a changed file is a new study; an invalid one is left out)."""
     from studies.errors import ProtocolError
-    from studies.protocol import load_protocol
+    from studies.protocols.protocol import load_protocol
 
     out = {}
     for name, path in files.items():

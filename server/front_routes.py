@@ -39,7 +39,7 @@ def open_studies(request: Request) -> list[tuple[str, str]]:
     dashboard leaves it out: its link would only answer an error.
     """
     from studies.errors import StudiesError
-    from studies.protocol import load_protocol
+    from studies.protocols.protocol import load_protocol
 
     registry, settings = request.app.state.registry, request.app.state.settings
     if registry.records is None:  # no data folder: the study path answers 503

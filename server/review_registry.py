@@ -42,7 +42,7 @@ class DbAnnotations:
 def protocol_codes(name: str, protocol_dir: Path | None = None) -> tuple[str, ...]:
     """The `[review] codes` of the protocol a recording names (none if it is unknown or has none)."""
     from studies.errors import StudiesError
-    from studies.protocol import list_protocols, load_named
+    from studies.protocols.protocol import list_protocols, load_named
 
     try:
         if name not in list_protocols(protocol_dir):

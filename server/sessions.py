@@ -150,7 +150,7 @@ class SessionRegistry:
     # -- protocols ------------------------------------------------------------------------------------
     def protocols(self) -> dict[str, Path]:
         """Protocol name -> file: the built-in ones, and those of `protocol_dir` (which win a clash)."""
-        from studies.protocol import list_protocols
+        from studies.protocols.protocol import list_protocols
 
         found = dict(list_protocols())
         if self.protocol_dir is not None and self.protocol_dir.is_dir():
@@ -160,8 +160,8 @@ class SessionRegistry:
     def plan(self, protocol: str, seed: int | None, participant: int, paced: bool = False) -> StudyPlan:
         """Load and compile a protocol for one live participant; InvalidRequestError naming what is valid."""
         from studies.learners import LEARNERS
-        from studies.protocol import load_protocol
-        from studies.schedule import compile_schedule
+        from studies.protocols.protocol import load_protocol
+        from studies.protocols.schedule import compile_schedule
 
         files = self.protocols()
         if protocol not in files:

@@ -94,7 +94,7 @@ class StudyParticipants:
 
     # -- the study ----------------------------------------------------------------------------------------
     def study(self, name: str) -> StudyInfo:
-        from studies.schedule import compile_schedule
+        from studies.protocols.schedule import compile_schedule
 
         if self.records is None:
             raise StudyPathError(503, "this studio has no data folder for studies")

@@ -28,10 +28,10 @@ from pathlib import Path
 from typing import Any
 
 from studies.checkpoint import Checkpoint
-from studies.protocol import Protocol
+from studies.protocols.protocol import Protocol
+from studies.protocols.schedule import ParticipantSchedule, participant_code
 from studies.recovery import recover_interrupted
 from studies.rows import episode_row, study_name
-from studies.schedule import ParticipantSchedule, participant_code
 from studies.seeding import learner_rng
 from studies.session import EpisodeResult
 from studies.storage_models import PILOT

@@ -30,7 +30,7 @@ from studies.hand_motions import line
 
 if TYPE_CHECKING:
     from studies.participant import PersonView
-    from studies.schedule import ScheduledEpisode
+    from studies.protocols.schedule import ScheduledEpisode
 
 HANDS = ("left_hand_palm", "right_hand_palm")
 AWAY = np.array([-0.45, 1.05, 0.35])  # behind the robot's left shoulder, low: out of every head view [m]

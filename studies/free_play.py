@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 
-from studies.schedule import ParticipantSchedule, ScheduledEpisode
+from studies.protocols.schedule import ParticipantSchedule, ScheduledEpisode
 
 FREE_PLAY = "free_play"
 

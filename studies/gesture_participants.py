@@ -36,7 +36,7 @@ from studies.helper import Helper
 
 if TYPE_CHECKING:
     from studies.participant import PersonView
-    from studies.schedule import ScheduledEpisode
+    from studies.protocols.schedule import ScheduledEpisode
 
 GESTURE_PROFILES = ("naive", "knowledgeable", "robot_experienced", "bored_tester")
 SPEED = 0.5  # [m/s] of a hand carrying an object

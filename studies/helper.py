@@ -17,7 +17,7 @@ from studies.hand_motions import carry_path
 
 if TYPE_CHECKING:
     from studies.participant import PersonView
-    from studies.schedule import ScheduledEpisode
+    from studies.protocols.schedule import ScheduledEpisode
 
 
 class Helper:

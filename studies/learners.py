@@ -12,7 +12,7 @@ from learning.scripted import ScriptedLearner
 from studies.errors import StudiesError
 
 if TYPE_CHECKING:  # protocol validation reads LEARNERS: this module imports no protocol module back
-    from studies.protocol import Protocol
+    from studies.protocols.protocol import Protocol
 
 
 def _scripted(protocol: Protocol, rng: np.random.Generator) -> Learner:

@@ -16,7 +16,7 @@ import numpy as np
 
 from sim.inputs import HumanInput
 from sim.world import World
-from studies.schedule import ScheduledEpisode
+from studies.protocols.schedule import ScheduledEpisode
 
 
 class PersonView:

@@ -7,9 +7,9 @@ from typing import Any
 
 import mujoco
 
-from studies.protocol import Protocol
+from studies.protocols.protocol import Protocol
+from studies.protocols.schedule import ParticipantSchedule
 from studies.recording.channels import RECORDING_FORMAT_VERSION
-from studies.schedule import ParticipantSchedule
 
 
 def recording_metadata(

@@ -136,10 +136,10 @@ def resimulate(
 
     from sim.world import World
     from studies.clock import FastClock
-    from studies.protocol import LearnerSpec
+    from studies.protocols.protocol import LearnerSpec
+    from studies.protocols.schedule import compile_schedule
     from studies.recording.writer import SessionRecorder
     from studies.runner import resolve_protocol, world_config_for
-    from studies.schedule import compile_schedule
     from studies.session import Session
     from studies.session_log import LogRates, SessionLog
 

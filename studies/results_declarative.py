@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from studies.protocol import Protocol
+from studies.protocols.protocol import Protocol
 from studies.session import EpisodeResult
 
 NAMES = {"search_track": "SEARCH-TRACK", "reach": "REACH", "grasp": "GRASP"}

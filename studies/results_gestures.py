@@ -13,7 +13,7 @@ import math
 from collections import defaultdict
 from typing import Any
 
-from studies.protocol import Protocol
+from studies.protocols.protocol import Protocol
 from studies.session import EpisodeResult
 
 BASELINE = 0.25  # one of four objects picked at random

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from studies.protocol import Protocol
+from studies.protocols.protocol import Protocol
 from studies.session import EpisodeResult
 
 NEAR = 0.12  # [m] in the table plane: a state's tool position this close to a place counts as there

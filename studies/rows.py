@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from studies.protocol import Protocol
+from studies.protocols.protocol import Protocol
 from studies.session import EpisodeResult
 
 

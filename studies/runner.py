@@ -23,12 +23,12 @@ from studies.checkpoint import Checkpoint
 from studies.clock import FastClock
 from studies.errors import StudiesError
 from studies.learners import make_learner
-from studies.protocol import Protocol, list_protocols, load_named, load_protocol
+from studies.protocols.protocol import Protocol, list_protocols, load_named, load_protocol
+from studies.protocols.schedule import compile_schedule
 from studies.recording.writer import SessionRecorder
 from studies.recording_metadata import recording_metadata
 from studies.recovery import recover_interrupted
 from studies.rows import episode_row, study_name
-from studies.schedule import compile_schedule
 from studies.seeding import learner_rng, participant_rng
 from studies.session import EpisodeResult, Session
 from studies.session_log import LogRates, SessionLog

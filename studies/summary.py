@@ -6,7 +6,7 @@ import importlib
 from collections import Counter, defaultdict
 from typing import Any
 
-from studies.protocol import Protocol
+from studies.protocols.protocol import Protocol
 from studies.session import EpisodeResult
 
 SUMMARY_VERSION = 1

@@ -30,7 +30,7 @@ from studies.hand_motions import CARRY_SPEED, LIFT, carry_path, line
 
 if TYPE_CHECKING:
     from studies.participant import PersonView
-    from studies.schedule import ScheduledEpisode
+    from studies.protocols.schedule import ScheduledEpisode
 
 WRIST = "katana_link5"
 TOOL = 0.166  # TCP beyond the wrist along the gripper axis [m]

@@ -11,8 +11,8 @@ import pytest
 from study_path_helpers import EXP, PROTOCOLS, consent_fields, join_and_consent, play_round, studio, wait_for
 
 from server.assignment import SlotUse, cell_of, choose_slot
-from studies.protocol import load_protocol
-from studies.schedule import compile_schedule
+from studies.protocols.protocol import load_protocol
+from studies.protocols.schedule import compile_schedule
 
 T0 = dt.datetime(2026, 1, 1, tzinfo=dt.UTC)
 TIMEOUT = 600.0  # [s]

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from studies.protocol import load_named, load_protocol
+from studies.protocols.protocol import load_named, load_protocol
+from studies.protocols.schedule import ObjectPlacement, ScheduledEpisode, compile_schedule
 from studies.results_declarative import TARGET, episodes_to_policy
-from studies.schedule import ObjectPlacement, ScheduledEpisode, compile_schedule
 from studies.session import EpisodeResult
 
 PHASES = {

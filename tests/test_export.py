@@ -30,9 +30,9 @@ from server.study_session import StudyLiveSession
 from studies.clock import FastClock
 from studies.export import FORMATS, export
 from studies.export.frames import decode_image
+from studies.protocols.schedule import compile_schedule
 from studies.recording.reader import SessionReader, decode_frame_transforms
 from studies.runner import resolve_protocol, run_protocol, world_config_for
-from studies.schedule import compile_schedule
 from studies.seeding import participant_rng
 from studies.simulated import make_participant
 

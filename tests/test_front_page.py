@@ -12,7 +12,7 @@ from fastapi.testclient import TestClient
 from server.app import create_app
 from server.schemas import API_VERSION
 from server.settings import Settings
-from studies.protocol import list_protocols
+from studies.protocols.protocol import list_protocols
 
 TOKEN = "experimenter-token-for-the-front-page-tests"
 PROTOCOLS = Path(__file__).resolve().parent / "protocols"

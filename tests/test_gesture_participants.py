@@ -7,8 +7,8 @@ import pytest
 from studies.errors import StudiesError
 from studies.gesture_participants import GESTURE_PROFILES, GestureParticipant, profile_from_params
 from studies.participant import PersonView
-from studies.protocol import load_named
-from studies.schedule import ScheduledEpisode, compile_schedule
+from studies.protocols.protocol import load_named
+from studies.protocols.schedule import ScheduledEpisode, compile_schedule
 from studies.simulated import PROFILES, make_participant
 
 PERSON, OBJECT = (0.0, 0.2), (-0.2, 0.55)  # head (pan, tilt): at the person; at red_block (y = -0.15)

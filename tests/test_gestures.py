@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from studies.protocol import load_named, load_protocol
+from studies.protocols.protocol import load_named, load_protocol
+from studies.protocols.schedule import compile_schedule
 from studies.results_gestures import alternates, episodes_to_policy, wilson
-from studies.schedule import compile_schedule
 from studies.session import EpisodeResult
 
 SEEDS = (0, 1, 2)

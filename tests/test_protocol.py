@@ -12,7 +12,7 @@ import pytest
 
 from studies.errors import ProtocolError, StudiesError
 from studies.learners import LEARNERS
-from studies.protocol import (
+from studies.protocols.protocol import (
     PROTOCOLS_DIR,
     Placement,
     PlacementComponent,
@@ -24,7 +24,7 @@ from studies.protocol import (
     parse_protocol,
     protocol_hash,
 )
-from studies.schedule import compile_schedule
+from studies.protocols.schedule import compile_schedule
 from studies.simulated import PROFILES
 
 DEMO_TEXT = (PROTOCOLS_DIR / "demo.toml").read_text()
@@ -260,7 +260,7 @@ def _with_world(world: str) -> str:
 
 def test_the_world_section_sets_the_worlds_cameras_and_keeps_old_protocols_as_they_were(tmp_path):
     from sim.world import WorldConfig
-    from studies.protocol_world import WorldSpec
+    from studies.protocols.world_spec import WorldSpec
     from studies.runner import world_config_for
 
     p = load_protocol(_write(tmp_path, _with_world(WORLD)))

@@ -14,9 +14,9 @@ from sim.inputs import HumanInput
 from sim.world import World
 from studies.learners import LEARNERS
 from studies.participant import PersonView
-from studies.protocol import Protocol, list_protocols, load_named
+from studies.protocols.protocol import Protocol, list_protocols, load_named
+from studies.protocols.schedule import ScheduledEpisode, compile_schedule
 from studies.runner import world_config_for
-from studies.schedule import ScheduledEpisode, compile_schedule
 from studies.simulated import PROFILES, make_participant
 
 INPUT_TYPES = typing.get_args(HumanInput)

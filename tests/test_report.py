@@ -22,7 +22,7 @@ from mcap.reader import make_reader
 from PIL import Image
 
 from server.cli import main as dyad
-from studies.protocol import list_protocols, load_named
+from studies.protocols.protocol import list_protocols, load_named
 from studies.report import ReportError, build_report
 from studies.report_data import load_study
 from studies.report_map import bifurcation, read_map

@@ -12,7 +12,7 @@ from fastapi.testclient import TestClient
 from server.app import create_app
 from server.settings import Settings
 from studies.annotations import from_csv, import_csv, to_csv
-from studies.protocol import list_protocols
+from studies.protocols.protocol import list_protocols
 from studies.runner import run_protocol
 from studies.storage import open_database
 

@@ -117,9 +117,9 @@ def test_checkpoint_resumes_the_world_exactly(demo_run, tmp_path):
 def test_bad_participant_input_is_logged_and_dropped_and_the_session_goes_on(tmp_path):
     from studies.clock import FastClock
     from studies.learners import make_learner
-    from studies.protocol import load_named
+    from studies.protocols.protocol import load_named
+    from studies.protocols.schedule import compile_schedule
     from studies.recording.writer import SessionRecorder
-    from studies.schedule import compile_schedule
     from studies.session import Session
     from studies.session_log import LogRates, SessionLog
 

@@ -8,7 +8,7 @@ import pytest
 from sqlalchemy import event, func, select, text
 
 from studies.errors import StorageError, StudiesError
-from studies.protocol import load_named
+from studies.protocols.protocol import load_named
 from studies.storage import open_database
 from studies.storage_models import SCHEMA_VERSION, ConsentRecord, Episode, StudySession
 

@@ -22,7 +22,7 @@ from study_path_helpers import (
 )
 
 from studies.checkpoint import Checkpoint
-from studies.protocol import load_protocol
+from studies.protocols.protocol import load_protocol
 from studies.recording.reader import SessionReader
 from studies.storage import open_database
 

@@ -11,7 +11,7 @@ Format 1 is the same without `[world]`; both load.
     scenario = "katana_pick_place"  # sim.scenarios.SCENARIOS, must belong to `robot`
     seed = 0                        # integer >= 0; the CLI may override it
     [world]*        camera* = {width, height} [px], image_hz* (0 < Hz <= 100): the robot's camera images
-                    (studies/protocol_world.py; format 2 only; a key left out is the world's default)
+                    (studies/protocols/world_spec.py; format 2 only; a key left out is the world's default)
     [learner]       kind (studies.learners.LEARNERS), carry_across_participants (bool), config* (free table)
     [participants]  kind (PARTICIPANT_KINDS), training, test (int >= 0, sum >= 1), groups* (unique
                     strings), counterbalance* (COUNTERBALANCE, default "none"), counterbalance_phases*
@@ -53,8 +53,8 @@ from pathlib import Path
 from typing import Any
 
 from studies.errors import ProtocolError
-from studies.protocol_table import REQUIRED, Table
-from studies.protocol_world import WORLD_KEYS, WorldSpec, parse_world
+from studies.protocols.table import REQUIRED, Table
+from studies.protocols.world_spec import WORLD_KEYS, WorldSpec, parse_world
 
 FORMAT_VERSIONS = (1, 2)  # 2 adds the optional [world] section
 PARTICIPANT_KINDS = ("simulated", "real")
@@ -62,7 +62,7 @@ PARTICIPANT_ROLES = ("training", "test")
 PHASE_ROLES = ("training", "test", "all")
 COUNTERBALANCE = ("latin_square", "random", "none")
 DISTRIBUTIONS = ("uniform", "fixed", "mixture")
-PROTOCOLS_DIR = Path(__file__).parent / "protocols"
+PROTOCOLS_DIR = Path(__file__).parent  # the protocol files lie beside the code that reads them
 NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*")
 
 

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from studies.errors import ProtocolError
-from studies.protocol import Phase, Placement, Protocol
+from studies.protocols.protocol import Phase, Placement, Protocol
 from studies.seeding import PLACEMENT, SCHEDULE, rng
 
 SCHEDULE_FORMAT_VERSION = 1

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from studies.protocol_table import Table
+    from studies.protocols.table import Table
 
 WORLD_KEYS = ("camera", "image_hz")
 CAMERA_KEYS = ("width", "height")
