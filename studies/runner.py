@@ -23,6 +23,7 @@ from studies.checkpoint import Checkpoint
 from studies.clock import FastClock
 from studies.errors import StudiesError
 from studies.learners import make_learner
+from studies.participants.profiles import make_participant
 from studies.protocols.protocol import Protocol, list_protocols, load_named, load_protocol
 from studies.protocols.schedule import compile_schedule
 from studies.recording.writer import SessionRecorder
@@ -32,7 +33,6 @@ from studies.rows import episode_row, study_name
 from studies.seeding import learner_rng, participant_rng
 from studies.session import EpisodeResult, Session
 from studies.session_log import LogRates, SessionLog
-from studies.simulated import make_participant
 from studies.storage import open_database
 from studies.summary import build_summary
 

@@ -11,7 +11,7 @@ seeded result (change one and `dyad run` gives other numbers for the same seed).
 | `(i, PLACEMENT, p, e)` | the object placements of episode e of protocol phase p (`studies.protocols.schedule`) |
 | `(i, EPISODE, k)` | the world reset of the participant's k-th scheduled episode (`studies.session`) |
 | `(i, LEARNER)` | the learner the participant's chain starts with (a fresh learner for slot i) |
-| `(i, PARTICIPANT)` | a simulated participant's own choices (`studies.simulated`) |
+| `(i, PARTICIPANT)` | a simulated participant's own choices (`studies.participants.profiles`) |
 """
 
 from __future__ import annotations

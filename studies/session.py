@@ -23,7 +23,7 @@ from sim.inputs import Grab, HideCard, Release
 from sim.world import World
 from studies.checkpoint import Checkpoint
 from studies.judges import make_judge
-from studies.participant import Participant, PersonView
+from studies.participants.participant import Participant, PersonView
 from studies.protocols.schedule import ParticipantSchedule, ScheduledEpisode
 from studies.seeding import episode_rng
 from studies.session_log import SessionLog

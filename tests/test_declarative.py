@@ -73,7 +73,7 @@ def teacher_world():
 
 
 def _episode(world, teacher, mode, ball, present, params=None, steps=600, arm=None, index=0):
-    from studies.participant import PersonView
+    from studies.participants.participant import PersonView
 
     params = {"teacher": mode, **(params or {})}
     ep = ScheduledEpisode("stage3", index, True, present, 40.0, (ObjectPlacement("ball", *ball, 0.0),), params)
@@ -88,7 +88,7 @@ def _episode(world, teacher, mode, ball, present, params=None, steps=600, arm=No
 
 
 def test_the_teacher_clears_the_table_and_brings_an_unreachable_ball_when_the_robot_reaches(teacher_world):
-    from studies.dexter_teacher import AWAY, DexterTeacher
+    from studies.participants.dexter_teacher import AWAY, DexterTeacher
 
     teacher = DexterTeacher("P01", np.random.default_rng(0))
     ball = _episode(teacher_world, teacher, "clear_table", (0.9, 0.3), False, steps=400)
@@ -103,7 +103,7 @@ def test_the_teacher_clears_the_table_and_brings_an_unreachable_ball_when_the_ro
 
 
 def test_the_teacher_is_away_in_the_share_of_episodes_the_phase_says(teacher_world):
-    from studies.dexter_teacher import DexterTeacher, present_in
+    from studies.participants.dexter_teacher import DexterTeacher, present_in
 
     teacher = DexterTeacher("P01", np.random.default_rng(1))
     for i in range(6):

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 from studies.errors import StudiesError
-from studies.gesture_participants import GESTURE_PROFILES, GestureParticipant, profile_from_params
-from studies.participant import PersonView
+from studies.participants.gesture_participants import GESTURE_PROFILES, GestureParticipant, profile_from_params
+from studies.participants.participant import PersonView
+from studies.participants.profiles import PROFILES, make_participant
 from studies.protocols.protocol import load_named
 from studies.protocols.schedule import ScheduledEpisode, compile_schedule
-from studies.simulated import PROFILES, make_participant
 
 PERSON, OBJECT = (0.0, 0.2), (-0.2, 0.55)  # head (pan, tilt): at the person; at red_block (y = -0.15)
 ALWAYS = {"p_gaze_single": 1.0, "p_gaze_alternating": 1.0, "p_point": 1.0, "p_point_contact": 1.0,

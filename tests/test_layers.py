@@ -54,4 +54,4 @@ def test_sim_imports_no_upper_layer():
 def test_protocol_and_learner_registry_load_no_simulator(module):
     """The registries protocol validation reads are imported when a file is validated, not with the module."""
     loaded = _modules_after_import(module)
-    assert not {"mujoco", "viser", "fastapi", "studies.simulated"} & loaded
+    assert not {"mujoco", "viser", "fastapi", "studies.participants.profiles"} & loaded

@@ -17,12 +17,12 @@ from waiting import wait_for
 from server.study_records import StudyPlan, StudyRecords
 from server.study_session import StudyLiveSession
 from studies.clock import FastClock
+from studies.participants.profiles import make_participant
 from studies.protocols.protocol import load_named
 from studies.protocols.schedule import compile_schedule
 from studies.recording.reader import SessionReader
 from studies.runner import run_protocol, world_config_for
 from studies.seeding import participant_rng
-from studies.simulated import make_participant
 from studies.storage import open_database
 
 PROTOCOL, SEED = "demo", 0

@@ -12,6 +12,7 @@ import pytest
 
 from studies.errors import ProtocolError, StudiesError
 from studies.learners import LEARNERS
+from studies.participants.profiles import PROFILES
 from studies.protocols.protocol import (
     PROTOCOLS_DIR,
     Placement,
@@ -25,7 +26,6 @@ from studies.protocols.protocol import (
     protocol_hash,
 )
 from studies.protocols.schedule import compile_schedule
-from studies.simulated import PROFILES
 
 DEMO_TEXT = (PROTOCOLS_DIR / "demo.toml").read_text()
 

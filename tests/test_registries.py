@@ -13,11 +13,11 @@ from learning.learner import EpisodeInfo, LearnerStep
 from sim.inputs import HumanInput
 from sim.world import World
 from studies.learners import LEARNERS
-from studies.participant import PersonView
+from studies.participants.participant import PersonView
+from studies.participants.profiles import PROFILES, make_participant
 from studies.protocols.protocol import Protocol, list_protocols, load_named
 from studies.protocols.schedule import ScheduledEpisode, compile_schedule
 from studies.runner import world_config_for
-from studies.simulated import PROFILES, make_participant
 
 INPUT_TYPES = typing.get_args(HumanInput)
 POLL_STEPS = 100  # control steps a participant is polled for (1 s at 10 ms)

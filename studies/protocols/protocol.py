@@ -15,7 +15,7 @@ Format 1 is the same without `[world]`; both load.
     [learner]       kind (studies.learners.LEARNERS), carry_across_participants (bool), config* (free table)
     [participants]  kind (PARTICIPANT_KINDS), training, test (int >= 0, sum >= 1), groups* (unique
                     strings), counterbalance* (COUNTERBALANCE, default "none"), counterbalance_phases*
-                    (bool, default false), [[participants.profiles]] name (studies.simulated.PROFILES),
+                    (bool, default false), [[participants.profiles]] name (studies.participants.profiles.PROFILES),
                     weight > 0 (required for simulated participants, forbidden for real ones)
     [consent]       version (string), text (string)
     [instructions]  text (string)
@@ -341,7 +341,9 @@ def _unique(t: Table, key: str, values: list[Any]) -> tuple[str, ...]:
 
 
 def _profile(t: Table) -> ProfileWeight:
-    from studies.simulated import PROFILES  # the profile registry (it loads the participants, MuJoCo with them)
+    from studies.participants.profiles import (
+        PROFILES,  # the profile registry (it loads the participants, MuJoCo with them)
+    )
 
     return ProfileWeight(t.string("name", choices=PROFILES), t.number("weight", positive=True))
 

@@ -1,7 +1,7 @@
 """Simulated participants, an explicit registry of profiles: name -> factory (code, rng, dt) -> participant.
 
 The top of the participants: it imports each participant class, and none of them imports it back. They
-act only through HumanInput and share their hand motions (`studies.hand_motions`). `naive` is the demo
+act only through HumanInput and share their hand motions (`studies.participants.hand_motions`). `naive` is the demo
 study's hand-over `Helper`, or seed 000's naive person where a phase gives gesture numbers; seed 000's
 richer profiles (knowledgeable, robot-experienced, bored tester) are `GestureParticipant`s; seed 001's
 and 002's teachers are `DexterTeacher` and `KinestheticTeacher`.
@@ -15,13 +15,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from studies.dexter_teacher import DexterTeacher
 from studies.errors import StudiesError
-from studies.gesture_participants import GestureParticipant, NaivePerson
-from studies.teacher import KinestheticTeacher
+from studies.participants.dexter_teacher import DexterTeacher
+from studies.participants.gesture_participants import GestureParticipant, NaivePerson
+from studies.participants.kinesthetic_teacher import KinestheticTeacher
 
 if TYPE_CHECKING:
-    from studies.participant import Participant
+    from studies.participants.participant import Participant
 
 PROFILES: dict[str, Callable[[str, np.random.Generator, float], Participant]] = {
     "naive": NaivePerson,  # the hand-over Helper, or seed 000's naive person where a phase says so

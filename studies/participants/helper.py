@@ -13,10 +13,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sim.inputs import Drag, Grab, HideCard, HumanInput, Release, ShowCard
-from studies.hand_motions import carry_path
+from studies.participants.hand_motions import carry_path
 
 if TYPE_CHECKING:
-    from studies.participant import PersonView
+    from studies.participants.participant import PersonView
     from studies.protocols.schedule import ScheduledEpisode
 
 

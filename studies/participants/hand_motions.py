@@ -1,7 +1,7 @@
 """Hand motions the simulated participants share: straight lines at a hand's speed, and an object's carry.
 
-The bottom of the participants (`studies.helper`, `studies.teacher`, `studies.gesture_participants`,
-`studies.dexter_teacher`, with the profile registry `studies.simulated` on top): plain numpy, it
+The bottom of `studies.participants` (`helper`, `kinesthetic_teacher`, `gesture_participants`,
+`dexter_teacher`, with the profile registry `profiles` on top): plain numpy, it
 imports none of them.
 """
 

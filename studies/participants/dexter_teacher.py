@@ -26,10 +26,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sim.inputs import Drag, Grab, HumanInput, Presence, Release
-from studies.hand_motions import line
+from studies.participants.hand_motions import line
 
 if TYPE_CHECKING:
-    from studies.participant import PersonView
+    from studies.participants.participant import PersonView
     from studies.protocols.schedule import ScheduledEpisode
 
 HANDS = ("left_hand_palm", "right_hand_palm")

@@ -26,10 +26,10 @@ import numpy as np
 
 from sim.inputs import Drag, Grab, HideCard, HumanInput, Press, Release, ShowCard
 from sim.scenarios import CAN_HALF_HEIGHT, CAN_STORAGE, KATANA_TABLE_TOP
-from studies.hand_motions import CARRY_SPEED, LIFT, carry_path, line
+from studies.participants.hand_motions import CARRY_SPEED, LIFT, carry_path, line
 
 if TYPE_CHECKING:
-    from studies.participant import PersonView
+    from studies.participants.participant import PersonView
     from studies.protocols.schedule import ScheduledEpisode
 
 WRIST = "katana_link5"

@@ -31,11 +31,11 @@ import numpy as np
 
 from sim.inputs import Drag, Grab, HumanInput, Release
 from studies.errors import StudiesError
-from studies.hand_motions import line
-from studies.helper import Helper
+from studies.participants.hand_motions import line
+from studies.participants.helper import Helper
 
 if TYPE_CHECKING:
-    from studies.participant import PersonView
+    from studies.participants.participant import PersonView
     from studies.protocols.schedule import ScheduledEpisode
 
 GESTURE_PROFILES = ("naive", "knowledgeable", "robot_experienced", "bored_tester")
@@ -299,7 +299,7 @@ class GestureParticipant:
 
 class NaivePerson:
     """The `naive` profile: seed 000's naive helper where the phase gives gesture numbers
-    (`participants.naive`), else the demo study's hand-over helper (studies.helper.Helper)."""
+    (`participants.naive`), else the demo study's hand-over helper (studies.participants.helper.Helper)."""
 
     profile = "naive"
 
