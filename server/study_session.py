@@ -140,6 +140,8 @@ class StudyLiveSession(LiveSession):
 
     def _on_pause(self, status: str) -> None:
         self._mark(status)
+        # the session's thread, which owns the recording: the state change goes on /log too
+        self._log.info(self.world.time, "session paused" if status == "paused" else "session resumed")
 
     def _wait_for_participant(self, episode) -> None:
         """A paced session: hold each episode, its world just reset, until the participant starts it."""

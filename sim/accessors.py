@@ -65,6 +65,10 @@ class WorldAccessors:
         """Bodies that never move (welded to the world, not mocap), "world" included."""
         return self.index.static_bodies
 
+    def frame_parents(self) -> dict[str, str]:
+        """The body tree over the bodies `poses()` returns: each one's parent body, "world" for roots."""
+        return dict(self.index.posed_parents)
+
     @property
     def model_hash(self) -> str:
         """The compiled scene's identity: the first 16 hex digits of its MJCF's SHA-256."""

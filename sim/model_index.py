@@ -98,6 +98,15 @@ class ModelIndex:
         self.body_names = tuple(m.body(b).name or "world" for b in self.bodies_with_geoms)
         self.posed_bodies = np.array([b for b in self.bodies_with_geoms if b != 0], dtype=int)
         self.posed_names = tuple(m.body(int(b)).name for b in self.posed_bodies)
+        # Each posed body's parent frame: its MuJoCo parent body, or the nearest posed ancestor should
+        # the parent have no geoms (and so no pose of its own); "world" for the root bodies.
+        posed = set(self.posed_bodies.tolist())
+        self.posed_parents: dict[str, str] = {}
+        for b, name in zip(self.posed_bodies.tolist(), self.posed_names, strict=True):
+            parent = int(m.body_parentid[b])
+            while parent != 0 and parent not in posed:
+                parent = int(m.body_parentid[parent])
+            self.posed_parents[name] = m.body(parent).name if parent != 0 else "world"
         # Bodies that can move: welded to something with a joint, or mocap (avatar, card). The rest
         # (table, boxes, pedestal) keep the pose they had at the start.
         moving = [i for i, b in enumerate(self.posed_bodies) if m.body_weldid[b] != 0 or m.body_mocapid[b] >= 0]

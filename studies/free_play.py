@@ -44,5 +44,11 @@ class NullLog:
     def event(self, t: float, event: str, phase: str | None = None, trial: int | None = None, **details) -> None:
         pass
 
+    def info(self, t: float, message: str) -> None:
+        pass
+
     def warn(self, t: float, message: str) -> None:
         self.last_warning = message
+
+    def end(self, t: float, reason: str) -> None:
+        pass

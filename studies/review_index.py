@@ -19,6 +19,7 @@ import numpy as np
 
 from sim.geometry import GeomSpec, Pose
 from studies.recording import channels as ch
+from studies.recording.frame_tree import compose
 from studies.recording.reader import _transforms, proto_fields
 from studies.review_chunks import ChunkFile
 from studies.review_markers import Marker, markers_of
@@ -125,7 +126,8 @@ class TimelineIndex:
             return {}, []
         first = self._tf_message(0)
         later = {c for _, c, _, _ in self._tf_message(1)} if len(self._tf[0]) > 1 else set()
-        static = {c: (np.array(p), np.array(q)) for _, c, p, q in first if c not in later}
+        world = compose({c: (parent, p, q) for parent, c, p, q in first})  # parent frames -> world poses
+        static = {c: (np.array(p), np.array(q)) for c, (p, q) in world.items() if c not in later}
         moving = [c for _, c, _, _ in first if c in later]
         return static, moving
 
@@ -136,11 +138,12 @@ class TimelineIndex:
         k = _latest(self._tf[0], round(t * 1e9))
         if k < 0:
             return []
-        latest = {c: (p, q) for _, c, p, q in self._tf_message(k)}
+        latest = {c: (parent, p, q) for parent, c, p, q in self._tf_message(k)}
         if k > 0:  # the first message holds every body; later ones the moving bodies only
-            first = {c: (p, q) for _, c, p, q in self._tf_message(0)}
+            first = {c: (parent, p, q) for parent, c, p, q in self._tf_message(0)}
             latest = {**first, **latest}
-        return [Pose(name, np.array(p), np.array(q)) for name, (p, q) in latest.items()]
+        # In parent frames (the body tree); composed to world poses, as SessionReader.poses_at does.
+        return [Pose(name, np.array(p), np.array(q)) for name, (p, q) in compose(latest).items()]
 
     def pose_time_at(self, t: float) -> float | None:
         """The time of the /tf message `poses_at(t)` shows."""

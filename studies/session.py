@@ -83,6 +83,8 @@ class Session:
     def run(self) -> list[EpisodeResult]:
         while not self.finished and not self.stop_requested.is_set():
             self.run_episode()
+        t = self._obs.time if self._obs is not None else self.world.time
+        self.log.end(t, "every episode ran" if self.finished else "stopped")
         return self.results
 
     def _episode_rng(self, index: int) -> np.random.Generator:

@@ -1,7 +1,10 @@
 """What a session writes to its MCAP file, and how often: the recording consumes the session's events.
 
-Rates are per simulated second: body transforms at `tf_hz`, joint states at `joint_hz`, camera images
-at `image_hz`; every human input, learner decision and study event as it happens.
+Rates are per simulated second: body transforms at `tf_hz` (each body in its parent body's frame, the
+model's body tree), joint states at `joint_hz`, camera images at `image_hz`; every human input, learner
+decision and study event as it happens. The session's log lines go to /log (foxglove.Log) as they happen:
+its state changes (session, phase and episode start and end, a live session paused and resumed) at level
+info, warnings (a rejected input) at level warning.
 """
 
 from __future__ import annotations
@@ -40,6 +43,9 @@ class SessionLog:
         names = [n for g in world.groups for n in world.joint_names(g)]
         self._joint_names = names
         self._robot = world.robot
+        self._parents = world.frame_parents()  # the body tree /tf is written in
+        self._phase: str | None = None  # the phase under way, for its start and end lines on /log
+        self._started = False
         self._drag_prefix = (json.dumps({"participant": participant, "kind": "drag"})[:-1] + ', "target": [').encode()
         self._joint_prefix = (
             json.dumps({"robot": self._robot, "names": names}, separators=(",", ":"))[:-1] + ',"position":['
@@ -50,8 +56,14 @@ class SessionLog:
 
     def scene(self) -> None:
         t = self.offset + self.world.time
+        if not self._started:  # a resumed session's new recording starts here too
+            self._started = True
+            self.recorder.write_log(
+                t, "info", f"session started: participant {self.participant}, learner {self.learner}, "
+                f"{self._robot} in {self.world.scenario.name}", name=LOG_SESSION,
+            )  # fmt: skip
         self.recorder.write_scene(t, self.world.geometry())
-        self.recorder.write_transforms(t, self.world.poses())
+        self.recorder.write_transforms(t, self.world.poses(), self._parents)
         self._next = {"tf": t, "joint": t, "image": t}
 
     def tick(self, obs) -> None:
@@ -79,7 +91,7 @@ class SessionLog:
                 )
             self._next["joint"] = t + 1.0 / self.rates.joint_hz
         if t >= self._next["tf"] - 1e-9:  # static bodies were written with the scene
-            self.recorder.write_transforms(t, self.world.poses(moving_only=True))
+            self.recorder.write_transforms(t, self.world.poses(moving_only=True), self._parents)
             self._next["tf"] = t + 1.0 / self.rates.tf_hz
         if obs.images and t >= self._next["image"] - 1e-9 and obs.image_time != self._last_image_time:
             for cam, img in obs.images.items():
@@ -115,6 +127,48 @@ class SessionLog:
         if trial is not None:
             payload["trial"] = trial
         self.recorder.write_json(TOPIC_STUDY_EVENTS, self.offset + t, payload)
+        if event == "episode_start" and phase != self._phase:
+            self._end_phase(t)
+            if phase is not None:
+                self._phase = phase
+                self.info(t, f"phase {phase} started")
+        self.info(t, _event_line(event, phase, trial, details))
+
+    def info(self, t: float, message: str) -> None:
+        """One line of the session's state on /log (level info)."""
+        self.recorder.write_log(self.offset + t, "info", message, name=LOG_SESSION)
 
     def warn(self, t: float, message: str) -> None:
-        self.recorder.write_log(self.offset + t, "warning", message)
+        self.recorder.write_log(self.offset + t, "warning", message, name=LOG_SESSION)
+
+    def end(self, t: float, reason: str) -> None:
+        """The session's last lines on /log: the phase under way ended, and the session with `reason`."""
+        self._end_phase(t)
+        self.info(t, f"session ended: {reason}")
+
+    def _end_phase(self, t: float) -> None:
+        if self._phase is not None:
+            self.info(t, f"phase {self._phase} ended")
+            self._phase = None
+
+
+LOG_SESSION = "session"  # the `name` of the session's lines on /log (Foxglove's Log panel filters by it)
+
+
+def _event_line(event: str, phase: str | None, trial: int | None, details: dict[str, Any]) -> str:
+    """A study event as a log line: "episode 2 of training ended: success, reward 1"."""
+    what, _, edge = event.rpartition("_")
+    if edge in ("start", "end") and what:
+        head = f"{what} {trial}" if trial is not None else what
+        head += f" of {phase}" if phase is not None else ""
+        line = f"{head} {'started' if edge == 'start' else 'ended'}"
+    else:
+        line = event.replace("_", " ") + (f" ({phase})" if phase is not None else "")
+    shown = {k: v for k, v in details.items() if v is not None}
+    if edge == "end" and "outcome" in shown:
+        outcome = shown.pop("outcome")
+        line += f": {outcome}" + "".join(f", {k} {v:g}" if isinstance(v, float) else f", {k} {v}"
+                                         for k, v in shown.items())  # fmt: skip
+    elif shown:
+        line += ": " + ", ".join(f"{k} {v}" for k, v in shown.items())
+    return line

@@ -135,7 +135,7 @@ def test_plain_mcap_reader_sees_exact_channels_schemas_counts_and_index(recordin
                 "study": "handover",
                 "participant_count": "2",
                 "pilot": "true",
-                "format_version": "1",
+                "format_version": str(ch.RECORDING_FORMAT_VERSION),
             }
         }
 

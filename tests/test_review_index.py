@@ -271,7 +271,8 @@ def test_every_scenario_is_rebuilt_from_its_recording_alone(scenario, tmp_path):
     assert {g.body for g in index.geoms} == {g.body for g in geoms}
     shown = {p.name: p.pos for p in index.poses_at(index.end)}
     for name, pos in history[round(index.pose_time_at(index.end), 6)].items():
-        np.testing.assert_array_equal(shown[name], pos)  # the world's poses when the last /tf was written
+        # the world's poses when the last /tf was written, composed from the body tree (to rounding)
+        np.testing.assert_allclose(shown[name], pos, rtol=0, atol=1e-12)
     viewer = ReviewViewer(index, port=free_port())
     try:
         assert viewer.scene.camera == describe_recording(index).camera

@@ -19,7 +19,7 @@ from waiting import wait_for
 
 from server.app import create_app
 from server.settings import Settings
-from studies.recording.reader import SessionReader
+from studies.recording.reader import SessionReader, proto_fields
 from studies.storage import open_database
 
 TOKEN = "experimenter-token-for-the-study-tests"
@@ -182,7 +182,11 @@ def test_a_study_session_runs_live_is_recorded_and_can_be_paused_and_stopped(cli
         meta = rec.metadata()
         inputs = [m.data["kind"] for m in rec.messages(["/human_inputs"])]
         events = [m.data["event"] for m in rec.messages(["/study/events"])]
-    for topic in ("/tf", "/scene", "/joint_states", "/human_inputs", "/study/events", "/learner/decisions"):
+        log = [bytes(dict(proto_fields(m.data)).get(3, b"")).decode() for m in rec.messages(["/log"])]
+    # the state changes on /log (foxglove.Log's field 3 is the message), in the session thread's order
+    assert log.index("session paused") < log.index("session resumed") < log.index("session ended: stopped")
+    assert log[0].startswith("session started: participant P01") and log[-1] == "session ended: stopped"
+    for topic in ("/tf", "/scene", "/joint_states", "/human_inputs", "/study/events", "/learner/decisions", "/log"):
         assert topics.get(topic, 0) > 0, (topic, topics)
     assert meta["protocol"] == "live_test" and meta["mode"] == "live" and meta["participant"] == "P01"
     assert inputs[0] == "grab" and inputs[-1] == "release"

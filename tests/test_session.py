@@ -14,7 +14,7 @@ import pytest
 from sim.inputs import Grab
 from sim.world import World, WorldConfig
 from studies.checkpoint import Checkpoint
-from studies.recording.reader import SessionReader
+from studies.recording.reader import SessionReader, proto_fields
 from studies.recording.salvage import is_finished
 from studies.runner import run_protocol
 from studies.storage import open_database
@@ -28,11 +28,13 @@ EXPECTED_TOPICS = {
     "/joint_states",
     "/camera/pickup_camera/compressed",
     "/learner/decisions",
+    "/log",
 }
 FOXGLOVE = {
     "/tf": "foxglove.FrameTransforms",
     "/scene": "foxglove.SceneUpdate",
     "/camera/pickup_camera/compressed": "foxglove.CompressedImage",
+    "/log": "foxglove.Log",
 }
 
 
@@ -153,8 +155,9 @@ def test_bad_participant_input_is_logged_and_dropped_and_the_session_goes_on(tmp
         )
         results = session.run()
     assert [r.outcome for r in results] == ["script_completed"] * 2 and session.dropped_inputs == 2
-    with SessionReader(tmp_path / "s.mcap") as r:
-        assert r.topics()["/log"] == 2
+    with SessionReader(tmp_path / "s.mcap") as r:  # the two warnings (level 3) beside the session's lines
+        levels = [dict(proto_fields(m.data)).get(2) for m in r.messages(["/log"])]
+        assert levels.count(3) == 2 and len(levels) == 2 + 8
 
 
 def test_kill_9_mid_run_is_salvaged_at_the_next_start(tmp_path):

@@ -6,7 +6,10 @@ import json
 from typing import Any
 
 # Bump when a topic, a schema or the meaning of a field changes, so readers can tell old files apart.
-RECORDING_FORMAT_VERSION = 1
+# 2: /tf holds each body in its parent body's frame (the model's body tree, roots under `world`), and
+#    /log the session's state changes; 1: every transform's parent was `world`. Readers compose the tree
+#    (frame_tree.compose), so files of both versions give the same world poses.
+RECORDING_FORMAT_VERSION = 2
 
 # Foxglove well-known channels (protobuf, written by foxglove-sdk). Foxglove recognises these
 # schemas by exact name only, so the names below must not change.
@@ -21,7 +24,7 @@ SCHEMA_SCENE_UPDATE = "foxglove.SceneUpdate"
 SCHEMA_COMPRESSED_IMAGE = "foxglove.CompressedImage"
 SCHEMA_LOG = "foxglove.Log"
 
-# The root frame every transform hangs from.
+# The root of the frame tree: the parent of the model's root bodies.
 WORLD_FRAME = "world"
 
 # Dyad JSON channels.

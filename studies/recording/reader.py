@@ -1,4 +1,4 @@
-"""Read a finished session recording back: metadata, topic counts, messages by time, poses at a time."""
+"""Read a finished session recording back: metadata, topic counts, messages by time, world poses at a time."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from mcap.reader import SeekingReader, make_reader
 
 from studies.recording import channels as ch
 from studies.recording.errors import RecordingError
+from studies.recording.frame_tree import compose
 from studies.recording.salvage import unreadable_message
 
 
@@ -215,27 +216,43 @@ class SessionReader:
             yield RecordedMessage(channel.topic, message.log_time / 1e9, name, data)
 
     def poses_at(self, t: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Latest {frame: (pos (3,), quat wxyz (4,))} at or before t, from /tf (frames seen by then)."""
+        """Latest world pose {frame: (pos (3,), quat wxyz (4,))} at or before t, from /tf (frames seen by
+        then): each frame's latest transform, composed up its parents (`frame_tree.compose`)."""
         if self._poses is None:
             self._poses = self._index_poses()
         ns = _ns(t)
-        out = {}
-        for frame, (times, pos, quat) in self._poses.items():
+        latest = {}
+        for frame, (times, pos, quat, parent) in self._poses.items():
             k = int(np.searchsorted(times, ns, side="right")) - 1
             if k >= 0:
-                out[frame] = (pos[k].copy(), quat[k].copy())
-        return out
+                latest[frame] = (parent, pos[k], quat[k])
+        return {frame: (pos.copy(), quat.copy()) for frame, (pos, quat) in compose(latest).items()}
 
-    def _index_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        # Decode /tf once into per-frame arrays, so replay can ask for poses at any time cheaply.
+    def frame_parents(self) -> dict[str, str]:
+        """The frame tree of /tf: {child: parent}, `world` for the roots (and for every frame of a file of
+        format 1)."""
+        if self._poses is None:
+            self._poses = self._index_poses()
+        return {frame: parent for frame, (_, _, _, parent) in self._poses.items()}
+
+    def _index_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, str]]:
+        # Decode /tf once into per-frame arrays, so replay can ask for poses at any time cheaply. A frame
+        # keeps one parent, its latest: the body tree of a model does not change within a session.
         rows: dict[str, tuple[list[int], list[list[float]], list[list[float]]]] = {}
+        parents: dict[str, str] = {}
         for _, _, message in self._reader.iter_messages(topics=[ch.TOPIC_TF]):
-            for _, child, pos, quat in _transforms(message.data):
+            for parent, child, pos, quat in _transforms(message.data):
                 times, ps, qs = rows.setdefault(child, ([], [], []))
                 times.append(message.log_time)
                 ps.append(pos)
                 qs.append(quat)
+                parents[child] = parent
         return {
-            frame: (np.array(times, dtype=np.int64), np.array(ps, dtype=float), np.array(qs, dtype=float))
+            frame: (
+                np.array(times, dtype=np.int64),
+                np.array(ps, dtype=float),
+                np.array(qs, dtype=float),
+                parents[frame],
+            )
             for frame, (times, ps, qs) in rows.items()
         }

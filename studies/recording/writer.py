@@ -12,6 +12,7 @@ import json
 import math
 import os
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,7 @@ from PIL import Image
 from sim.geometry import GeomSpec, Pose
 from studies.recording import channels as ch
 from studies.recording.errors import RecordingError
+from studies.recording.frame_tree import ParentFrames
 
 # Seconds of wall time between automatic flushes: bounds what a SIGKILL can lose to about this much.
 AUTO_FLUSH_INTERVAL_S = 1.0
@@ -166,6 +168,7 @@ class SessionRecorder:
         self._count = 0
         self._last_flush = time.monotonic()
         self._tf = fc.FrameTransformsChannel(ch.TOPIC_TF, context=context)
+        self._frames = ParentFrames()  # world poses -> poses in parent frames
         self._scene = fc.SceneUpdateChannel(ch.TOPIC_SCENE, context=context)
         self._log = fc.LogChannel(ch.TOPIC_LOG, context=context)
         self._cameras: dict[str, fc.CompressedImageChannel] = {}
@@ -210,23 +213,29 @@ class SessionRecorder:
         """Messages written so far (all channels)."""
         return self._count
 
-    def write_transforms(self, t: float, poses: list[Pose]) -> None:
-        """One FrameTransforms message: each pose as world -> pose.name."""
+    def write_transforms(self, t: float, poses: list[Pose], parents: Mapping[str, str] | None = None) -> None:
+        """One FrameTransforms message of world poses, each written in its parent's frame: `parents` is
+        the body tree ({child: parent}, `World.frame_parents()`); a frame not in it hangs from `world`.
+        A parent left out of this message must have been written before (static bodies, once)."""
         ns = self._check_open(t)
         stamp = _stamp(ns)
-        transforms = []
-        for p in poses:
-            if p.name == ch.WORLD_FRAME:
-                raise RecordingError(f"a pose cannot be named {ch.WORLD_FRAME!r}: it is the root frame")
-            transforms.append(
-                fm.FrameTransform(
-                    timestamp=stamp,
-                    parent_frame_id=ch.WORLD_FRAME,
-                    child_frame_id=p.name,
-                    translation=_vec(p.pos),
-                    rotation=_quat(p.quat),
-                )
+        names = [p.name for p in poses]
+        if ch.WORLD_FRAME in names:
+            raise RecordingError(f"a pose cannot be named {ch.WORLD_FRAME!r}: it is the root frame")
+        tree = self._frames.parents_of(names, parents)
+        pos = np.array([_floats(p.pos) for p in poses], dtype=float).reshape(-1, 3)
+        quat = np.array([_floats(p.quat) for p in poses], dtype=float).reshape(-1, 4)
+        rel_pos, rel_quat = self._frames.relative(names, pos, quat, tree)
+        transforms = [
+            fm.FrameTransform(
+                timestamp=stamp,
+                parent_frame_id=parent,
+                child_frame_id=name,
+                translation=_vec(rel_pos[k]),
+                rotation=_quat(rel_quat[k]),
             )
+            for k, (name, parent) in enumerate(zip(names, tree, strict=True))
+        ]
         self._tf.log(fm.FrameTransforms(transforms=transforms), log_time=ns)
         self._wrote()
 
