@@ -156,12 +156,12 @@ def check(summary: dict[str, Any]) -> dict[str, bool]:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the study for several seeds (`dyad run declarative`, `--jobs` at a time), check the key
-    results, and draw the figures: python -m studies.results_declarative --seeds 1 2 3 4 --out runs/declarative"""
+    results, and draw the figures: python -m studies.results.declarative --seeds 1 2 3 4 --out runs/declarative"""
     import argparse
     import json
     from pathlib import Path
 
-    from studies.plots_declarative import main as plots
+    from studies.plots.declarative import main as plots
     from studies.seed_runs import run_seeds
 
     parser = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from studies.report_data import RECRUITED, SessionData, StudyData
+from studies.report.data import RECRUITED, SessionData, StudyData
 
 Series = list[tuple[float, float]]  # (session time [s], potential)
 

@@ -2,7 +2,7 @@
 reward per trial averaged over the runs with their spread (Figs. 3, 4, 6) and the decision boundary with
 the ball positions it separates (Fig. 5).
 
-    python -m studies.plots_declarative RUN_DIR [RUN_DIR ...] --out docs/figures
+    python -m studies.plots.declarative RUN_DIR [RUN_DIR ...] --out docs/figures
 """
 
 from __future__ import annotations

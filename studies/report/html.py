@@ -8,8 +8,8 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from studies.report_data import StudyData
-from studies.report_stats import RANDOM_BASELINE, rate_of
+from studies.report.data import StudyData
+from studies.report.stats import RANDOM_BASELINE, rate_of
 
 MIME = {".png": "image/png", ".svg": "image/svg+xml"}
 EPISODE_TABLE = ("participant", "session", "episode", "phase", "phase_episode", "outcome", "success", "reward",

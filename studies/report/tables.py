@@ -11,7 +11,7 @@ import csv
 from pathlib import Path
 from typing import Any
 
-from studies.report_data import SessionData, StudyData
+from studies.report.data import SessionData, StudyData
 
 EPISODE_COLUMNS = (
     "study_id", "study", "protocol", "protocol_version", "protocol_hash",

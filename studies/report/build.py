@@ -13,11 +13,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from studies.report_data import ReportError, StudyData, choose_study, database_path, list_studies, load_study
-from studies.report_figures import FORMATS, group_comparison, reward_per_episode, success_vs_baseline
-from studies.report_html import render
-from studies.report_learner_figures import decision_boundary, map_potentials, recruited_states
-from studies.report_tables import EPISODE_COLUMNS, SESSION_COLUMNS, episode_rows, session_rows, write_csv
+from studies.report.data import ReportError, StudyData, choose_study, database_path, list_studies, load_study
+from studies.report.figures import FORMATS, group_comparison, reward_per_episode, success_vs_baseline
+from studies.report.html import render
+from studies.report.learner_figures import decision_boundary, map_potentials, recruited_states
+from studies.report.tables import EPISODE_COLUMNS, SESSION_COLUMNS, episode_rows, session_rows, write_csv
 
 __all__ = ["ReportError", "build_report", "default_out", "draw_figures"]
 

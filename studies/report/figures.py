@@ -1,7 +1,7 @@
 """The report's figures from the episode table: reward per episode (001 Figs. 3, 4, 6), success against
 the random baseline with Wilson intervals (000 Fig. 7) and groups against each other (000 Figs. 8, 10).
 
-Each function takes the tidy episode rows (studies.report_tables), draws one figure with matplotlib's
+Each function takes the tidy episode rows (studies.report.tables), draws one figure with matplotlib's
 Agg backend, saves it as `<out>/<name>.<fmt>` (png or svg) and returns the path, or None when the data
 hold nothing to draw (no judged episode, a single group).
 """
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from studies.report_stats import RANDOM_BASELINE, Rate, rates_by
+from studies.report.stats import RANDOM_BASELINE, Rate, rates_by
 
 FORMATS = ("png", "svg")
 

@@ -193,12 +193,12 @@ def check(gaze: dict[str, Any], pointing: dict[str, Any]) -> dict[str, bool]:
 
 def main(argv: list[str] | None = None) -> int:
     """Run gaze and pointing for several seeds (`--jobs` runs at a time), check 000's claims, draw the
-    figures: python -m studies.results_gestures --seeds 0 1 2 --out runs/gestures"""
+    figures: python -m studies.results.gestures --seeds 0 1 2 --out runs/gestures"""
     import argparse
     import json
     from pathlib import Path
 
-    from studies.plots_gestures import main as plots
+    from studies.plots.gestures import main as plots
     from studies.seed_runs import run_seeds
 
     parser = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])

@@ -1,7 +1,7 @@
 """Key results of the pick_and_place protocol (seed 002), from the episodes, the teacher's log and the
 learner's map (its goal weights at every episode's end), and the command that runs several seeds:
 
-    python -m studies.results_pick_and_place --seeds 0 1 2 3 --out runs/pick_and_place
+    python -m studies.results.pick_and_place --seeds 0 1 2 3 --out runs/pick_and_place
 
 - `reproduction_accuracy`, `post_reversal_accuracy`: drops in the expected box in the test series before
   and after the reversal (no card, no correction);
@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     import json
     from pathlib import Path
 
-    from studies.plots_pick_and_place import main as plots
+    from studies.plots.pick_and_place import main as plots
     from studies.seed_runs import run_seeds
 
     parser = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])

@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from studies.report_data import StudyData
-from studies.report_figures import save, subplots
-from studies.report_map import bifurcation, final_potentials, read_map
+from studies.report.cognitive_map import bifurcation, final_potentials, read_map
+from studies.report.data import StudyData
+from studies.report.figures import save, subplots
 
 GOAL_COLOURS = {"red": "C3", "green": "C2", None: "0.5"}
 

@@ -33,10 +33,10 @@ def phase_outcomes(results: dict[str, list[EpisodeResult]]) -> dict[str, dict[st
 # protocol name -> "module:function" computing its key results from the run (imported when used):
 # function(protocol, results, run) -> dict, where `run` holds what the runner kept (e.g. final learners).
 KEY_RESULTS: dict[str, str] = {
-    "pick_and_place": "studies.results_pick_and_place:key_results",
-    "declarative": "studies.results_declarative:key_results",
-    "gaze": "studies.results_gestures:key_results",
-    "pointing": "studies.results_gestures:key_results",
+    "pick_and_place": "studies.results.pick_and_place:key_results",
+    "declarative": "studies.results.declarative:key_results",
+    "gaze": "studies.results.gestures:key_results",
+    "pointing": "studies.results.gestures:key_results",
 }
 
 

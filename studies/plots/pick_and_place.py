@@ -3,7 +3,7 @@ potentials of the drops over box 1 and box 2 for each goal across the session an
 (Fig. 5), the recruited states' tool positions in the workspace (Fig. 6) and how many lie near the
 pick-up place, near the boxes and in between (Fig. 7).
 
-    python -m studies.plots_pick_and_place RUN_DIR [RUN_DIR ...] --out docs/figures
+    python -m studies.plots.pick_and_place RUN_DIR [RUN_DIR ...] --out docs/figures
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """000 Figs. 6, 7, 8 and 10 (and the arm-length boundary of §IV-B) from the summary.json of `dyad run gaze`
 and `dyad run pointing` runs, one per seed:
 
-    python -m studies.plots_gestures --gaze RUN_DIR [RUN_DIR ...] --pointing RUN_DIR [RUN_DIR ...] --out docs/figures
+    python -m studies.plots.gestures --gaze RUN_DIR [RUN_DIR ...] --pointing RUN_DIR [RUN_DIR ...] --out docs/figures
 
 Writes gestures_fig6_gaze_curve.png, gestures_fig7_gaze_vs_baseline.png, gestures_fig8_profiles.png,
 gestures_fig10_pointing_vs_gaze.png and gestures_boundary.png.

@@ -1,0 +1,1 @@
+"""summary.json (`summary.build_summary`) and each protocol's key results in it."""
