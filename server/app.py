@@ -19,10 +19,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi_offline import FastAPIOffline
 
-from server import participant_routes as study_path
-from server.api_routes import router as api_router
 from server.auth import Authenticator, AuthError
-from server.dashboard_routes import router as dashboard_router
 from server.errors import (
     InvalidRequestError,
     QueueFullError,
@@ -30,9 +27,12 @@ from server.errors import (
     SessionStartError,
     SessionStateError,
 )
-from server.front_routes import router as front_router
 from server.relay import router as viewer_router
-from server.review_routes import router as review_router
+from server.routes import study_path
+from server.routes.dashboard import router as dashboard_router
+from server.routes.front import router as front_router
+from server.routes.review import router as review_router
+from server.routes.sessions import router as api_router
 from server.schemas import API_VERSION, clean_errors
 from server.sessions import SessionNotFoundError, SessionRegistry
 from server.settings import Settings, experimenter_token, get_settings
@@ -111,7 +111,7 @@ def create_app(
 
 
 def _review_registry(sessions: SessionRegistry, settings: Settings):
-    """Reviews of the data folder's recorded sessions (server/review_routes.py), by database session id."""
+    """Reviews of the data folder's recorded sessions (server/routes/review.py), by database session id."""
     from server.errors import InvalidRequestError
     from server.review_registry import ReviewRegistry, studio_source
 

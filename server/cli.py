@@ -54,7 +54,7 @@ def _report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from server.cli_errors import CliError
-    from studies.report import build_report, default_out
+    from studies.report.build import build_report, default_out
 
     source, study = Path(args.source), args.study
     if not source.is_dir():  # not a folder: a study of the studio's data folder, by id or name

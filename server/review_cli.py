@@ -1,6 +1,6 @@
 """`dyad review FILE.mcap`: serve one recording for review on 127.0.0.1 and print its URL.
 
-The same routes and viewer as the studio's review (server/review_routes.py) in a small app of its own,
+The same routes and viewer as the studio's review (server/routes/review.py) in a small app of its own,
 with a fresh token in the printed link. Annotations are stored when the file belongs to a study
 database: `dyad.db` beside the file or one folder up (a `dyad run` folder, a studio's data folder) with a
 session whose recording is this file; otherwise the panel says they are off. A file cut off by a crash
@@ -43,7 +43,7 @@ def build_review_app(path: Path, token: str, reviewer: str = "reviewer"):
     from server.app import _install_error_handlers
     from server.auth import Authenticator
     from server.review_registry import DbAnnotations, ReviewRegistry, ReviewSource, protocol_codes
-    from server.review_routes import router
+    from server.routes.review import router
     from server.sessions import SessionNotFoundError
     from server.settings import Settings
     from studies.recording.reader import SessionReader

@@ -162,7 +162,7 @@ class Problem(BaseModel):
     detail: Any
 
 
-# -- the study path (server/participant_routes.py) ----------------------------------------------------
+# -- the study path (server/routes/study_path.py) ----------------------------------------------------
 class ConsentIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -179,7 +179,7 @@ class WithdrawIn(BaseModel):
     confirm: Literal[True]
 
 
-# -- review (server/review_routes.py) -----------------------------------------------------------------
+# -- review (server/routes/review.py) -----------------------------------------------------------------
 class AnnotationIn(BaseModel):
     reviewer: str = Field(min_length=1, max_length=64)
     kind: Literal["bookmark", "interval"]

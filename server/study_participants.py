@@ -213,7 +213,7 @@ class StudyParticipants:
                 raise StudyPathError(409, "your session is complete: see the completion page")
             code = self.records.db.get_participant(e.participant_id).code  # P01, or P01.2 on a reclaimed slot
             slot = dataclasses.replace(info.schedules[e.slot], code=code)  # so the logs name them as the rows do
-            pages = f"/study/{info.name}"  # server/participant_routes.py
+            pages = f"/study/{info.name}"  # server/routes/study_path.py
             options: dict[str, Any] = {"participant_id": e.participant_id, "schedule": slot}
             options.update(finish_url=f"{pages}/complete", leave_url=f"{pages}/instructions")
             options.update(self._start_point(info, e))

@@ -29,12 +29,12 @@ from studies.protocols.schedule import compile_schedule
 from studies.recording.writer import SessionRecorder
 from studies.recording_metadata import recording_metadata
 from studies.recovery import recover_interrupted
+from studies.results.summary import build_summary
 from studies.rows import episode_row, study_name
 from studies.seeding import learner_rng, participant_rng
 from studies.session import EpisodeResult, Session
 from studies.session_log import LogRates, SessionLog
 from studies.storage import open_database
-from studies.summary import build_summary
 
 
 def resolve_protocol(name_or_path: str) -> Protocol:

@@ -1,6 +1,6 @@
 """The `declarative` protocol (seed 001): its schedule, the simulated teacher on the real world, the key
 results' arithmetic, and the study run headless (a shortened variant here; all four seeds, full length,
-with `DYAD_FULL_DECLARATIVE=1`, or `python -m studies.results_declarative` (docs/declarative.md))."""
+with `DYAD_FULL_DECLARATIVE=1`, or `python -m studies.results.declarative` (docs/declarative.md))."""
 
 import json
 import os
@@ -12,7 +12,7 @@ import pytest
 
 from studies.protocols.protocol import load_named, load_protocol
 from studies.protocols.schedule import ObjectPlacement, ScheduledEpisode, compile_schedule
-from studies.results_declarative import TARGET, episodes_to_policy
+from studies.results.declarative import TARGET, episodes_to_policy
 from studies.session import EpisodeResult
 
 PHASES = {

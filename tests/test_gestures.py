@@ -12,7 +12,7 @@ import pytest
 
 from studies.protocols.protocol import load_named, load_protocol
 from studies.protocols.schedule import compile_schedule
-from studies.results_gestures import alternates, episodes_to_policy, wilson
+from studies.results.gestures import alternates, episodes_to_policy, wilson
 from studies.session import EpisodeResult
 
 SEEDS = (0, 1, 2)

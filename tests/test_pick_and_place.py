@@ -14,7 +14,7 @@ from studies.learners import make_learner
 from studies.participants.profiles import make_participant
 from studies.protocols.protocol import load_named
 from studies.protocols.schedule import compile_schedule
-from studies.results_pick_and_place import key_results, rewards_to_switch
+from studies.results.pick_and_place import key_results, rewards_to_switch
 from studies.seeding import participant_rng
 from studies.session import Session
 from studies.session_log import LogRates, SessionLog

@@ -23,10 +23,10 @@ from PIL import Image
 
 from server.cli import main as dyad
 from studies.protocols.protocol import list_protocols, load_named
-from studies.report import ReportError, build_report
-from studies.report_data import load_study
-from studies.report_map import bifurcation, read_map
-from studies.report_stats import wilson_interval
+from studies.report.build import ReportError, build_report
+from studies.report.cognitive_map import bifurcation, read_map
+from studies.report.data import load_study
+from studies.report.stats import wilson_interval
 from studies.runner import run_protocol
 
 COMMON = {"reward_per_episode", "success_vs_baseline"}

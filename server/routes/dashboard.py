@@ -195,7 +195,7 @@ IncludePilots = Annotated[bool, Query(description="also the experimenter's own (
 
 def _build_report(request: Request, study_id: int, include_pilots: bool = False) -> FilePath:
     try:
-        from studies.report import build_report
+        from studies.report.build import build_report
     except ImportError as exc:
         raise StudyPathError(503, f"report not available: this studio has no report builder ({exc})") from exc
     records = _records(request)

@@ -21,7 +21,7 @@ from web.pages import Markup, render
 
 router = APIRouter(include_in_schema=False)
 _PAGE = {"Cache-Control": "no-store", "X-Frame-Options": "DENY"}
-_STUDY_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")  # what /study/{study}/ accepts (participant_routes)
+_STUDY_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")  # what /study/{study}/ accepts (server/routes/study_path.py)
 
 
 def package_version() -> str:
