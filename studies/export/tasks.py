@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from functools import cache
 
-from studies.protocol import Protocol, list_protocols, load_named
+from studies.protocols.protocol import Protocol, list_protocols, load_named
 
 TASK_PARAMS = ("teacher", "can", "box", "object")  # the phase params that say what is to be done
 
