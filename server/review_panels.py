@@ -17,6 +17,7 @@ from studies.review_markers import MARKER_KINDS
 
 IMAGE_WIDTH = 320  # [px] the camera panel's image is enlarged by a whole factor towards this
 MAX_MARKS = 150  # slider marks drawn (all markers stay reachable through the jump buttons)
+PANEL_WIDTH = 360  # [px] the right-docked panels
 _LEARNER_KEYS = (
     "action",
     "selected",
@@ -104,14 +105,19 @@ class ReviewPanels:
         self.viewer = viewer
         index = viewer.index
         gui = viewer.server.gui
-        gui.configure_theme(
-            control_layout="floating", control_width="large", show_share_button=False, brand_color=(40, 90, 160)
-        )
+        gui.configure_theme(control_width="large", show_share_button=False, brand_color=(40, 90, 160))
+        # The panels docked to the right edge: the canvas is what is left of the view, so they never cover
+        # the scene; each panel is a folder the reviewer collapses (the dock itself minimises to a rail).
+        gui.main_panel.dock_right()
+        gui.main_panel.set_width(PANEL_WIDTH)
         self._image_time: float | None = None
         self._interval_start: float | None = None
-        self.clock = gui.add_markdown("")
         marks = tuple(sorted({round(m.t, 2) for m in index.markers}))[:MAX_MARKS]
-        with gui.add_folder("Timeline"):
+        # The timeline in a panel of its own along the bottom of the docked column: viser 1.1.1 docks to the
+        # left and right edges only, and a panel floated at the canvas's bottom edge covered the table.
+        self.timeline = gui.add_panel()
+        with self.timeline.add_tab("Timeline"):
+            self.clock = gui.add_markdown("")
             self.slider = gui.add_slider(
                 "Time [s]", index.start, max(index.end, index.start + 0.01), 0.01, index.start, marks=marks or None
             )
@@ -119,6 +125,8 @@ class ReviewPanels:
             self.pause = gui.add_button("Pause", visible=False)
             back, forward = gui.add_button("Step back"), gui.add_button("Step forward")
             self.speed = gui.add_dropdown("Speed", ("0.25", "0.5", "1", "2", "4", "8", "16"), initial_value="1")
+        self.timeline.dock_below(gui.main_panel)
+        with gui.add_folder("Events"):
             kinds = ("all", *(k for k in MARKER_KINDS if any(m.kind == k for m in index.markers)))
             self.kind = gui.add_dropdown("Events", kinds, initial_value="all")
             previous, following = gui.add_button("Previous event"), gui.add_button("Next event")

@@ -51,6 +51,12 @@ def test_reviewer_scrubs_to_an_event_and_sees_the_scene_and_the_learner_change(s
             for close in page.locator("button.mantine-Notification-closeButton").all():
                 close.click()  # the "software WebGL" notice would cover the scene
             page.get_by_text("No decision yet.").wait_for(timeout=10_000)  # t = 0: the learner has not decided
+            # The panels are docked beside the scene, not over it: the canvas ends where they begin.
+            canvas = page.locator("canvas").first.bounding_box()
+            timeline = page.get_by_text("Time [s]").first.bounding_box()
+            events = page.get_by_text("Next event").first.bounding_box()
+            assert canvas["x"] + canvas["width"] <= min(timeline["x"], events["x"]) + 1, (canvas, timeline, events)
+            assert canvas["width"] >= 0.55 * VIEWPORT["width"]
             time.sleep(1.5)
             SHOTS.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(SHOTS / "review_start.png"))
@@ -90,7 +96,8 @@ def test_reviewer_scrubs_to_an_event_and_sees_the_scene_and_the_learner_change(s
     visible = [n for n in then if then[n][2] > -5 and now[n][2] > -5]  # not parked below the floor
     moved = max(visible, key=lambda n: np.linalg.norm(now[n] - then[n]))
     assert np.linalg.norm(now[moved] - then[moved]) > 0.05
-    x, y = project(then[moved], viewer.scene.camera, VIEWPORT["width"], VIEWPORT["height"])
+    x, y = project(then[moved], viewer.scene.camera, canvas["width"], canvas["height"])
+    x, y = x + canvas["x"], y + canvas["y"]
     h, w = before.shape[:2]
     patch = (slice(max(0, int(y) - 40), min(h, int(y) + 40)), slice(max(0, int(x) - 40), min(w, int(x) + 40)))
     changed = np.abs(before[patch] - after[patch]).max(axis=2) > 40
