@@ -11,7 +11,6 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 RANDOM_BASELINE = 0.25  # 000 Fig. 7: one object of four by chance
-Z_95 = 1.959963984540054  # the standard normal's 97.5 % quantile
 
 
 @dataclass(frozen=True)
@@ -29,18 +28,16 @@ class Rate:
         return self.successes / self.n if self.n else math.nan
 
 
-def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion; (0, 1) when there is no trial."""
+def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (scipy's); (0, 1) when there is no trial."""
     if not 0 <= successes <= n:
         raise ValueError(f"successes must be within 0..n, got {successes} of {n}")
     if n == 0:
         return 0.0, 1.0
-    p = successes / n
-    z2 = z * z
-    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
-    # The interval holds p exactly; rounding can put a bound a hair on the wrong side of 0, p or 1.
-    return max(0.0, min(p, centre - half)), min(1.0, max(p, centre + half))
+    from scipy.stats import binomtest  # scipy takes a third of a second to import; the report needs it
+
+    ci = binomtest(successes, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def rate_of(label: str, outcomes: Iterable[bool | None]) -> Rate:

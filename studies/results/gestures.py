@@ -9,25 +9,20 @@ boundary on the object's x, and the arm-length trials behind it.
 
 from __future__ import annotations
 
-import math
 from collections import defaultdict
 from typing import Any
 
 from studies.protocols.protocol import Protocol
+from studies.report.stats import wilson_interval
 from studies.session import EpisodeResult
 
 BASELINE = 0.25  # one of four objects picked at random
 GAZE, POINTING = ("ST(human)", "ST(obj)"), ("ST(human)", "RG(obj)")
 
 
-def wilson(successes: int, n: int, z: float = 1.959964) -> list[float] | None:
-    """The Wilson score interval of a binomial proportion (95 % by default)."""
-    if n == 0:
-        return None
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return [round(centre - half, 6), round(centre + half, 6)]
+def wilson(successes: int, n: int) -> list[float] | None:
+    """The 95 % Wilson score interval of a binomial proportion, rounded for summary.json; None for no trial."""
+    return [round(b, 6) for b in wilson_interval(successes, n)] if n else None
 
 
 def alternates(policy: list[str], pair: tuple[str, str]) -> bool:
