@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import json
 import secrets
-import threading
-import time
-from collections import deque
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, FastAPI, Path, Query, Request
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
+from limits import RateLimitItemPerMinute
+from limits.storage import MemoryStorage
+from limits.strategies import MovingWindowRateLimiter
 
 from server.auth import new_participant_token, token_hash
 from server.schemas import ConsentIn, Ident, WithdrawIn
@@ -28,25 +28,18 @@ _PAGE = {"Cache-Control": "no-store", "Referrer-Policy": "no-referrer", "X-Frame
 
 
 class RateLimit:
-    """At most `per_minute` requests a minute from one client address (a sliding window)."""
+    """At most `per_minute` requests a minute from one client address: the `limits` package's moving
+    window, in memory (one process serves the studio)."""
 
     def __init__(self, per_minute: int):
         self.per_minute = per_minute
-        self._seen: dict[str, deque] = {}
-        self._lock = threading.Lock()
+        self._item = RateLimitItemPerMinute(per_minute)
+        self._window = MovingWindowRateLimiter(MemoryStorage())
 
     def __call__(self, request: Request) -> None:
         host = request.client.host if request.client else "?"
-        now = time.monotonic()
-        with self._lock:
-            if len(self._seen) > 10_000:  # forget idle addresses
-                self._seen = {h: q for h, q in self._seen.items() if q and now - q[-1] < 60}
-            q = self._seen.setdefault(host, deque())
-            while q and now - q[0] > 60:
-                q.popleft()
-            if len(q) >= self.per_minute:
-                raise StudyPathError(429, "too many requests from your address; wait a minute", 60)
-            q.append(now)
+        if not self._window.hit(self._item, "study-path", host):
+            raise StudyPathError(429, "too many requests from your address; wait a minute", 60)
 
 
 def _limit(request: Request) -> None:
