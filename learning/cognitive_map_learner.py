@@ -20,12 +20,14 @@ with `exploration=False`, which only act. Additions to the seed, each configurab
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from learning.cognitive_map import GOALS, CognitiveMap, CognitiveMapError, ProprioceptionEncoder
 from learning.learner import EpisodeInfo, EpisodeOutcome, LearnerStep, SensorFrame
+from learning.learner_config import EACH_UNIT, NON_NEGATIVE, NOT_EMPTY, POSITIVE, UNIT, Check, parse_config
 from learning.motor_control import REST_POSE, MotorControl
 from learning.vision import COLOUR_FRACTION, DEFAULT_REGION, REWARD_WHITE_FRACTION, colour_category, white_fraction
 
@@ -346,3 +348,31 @@ class CognitiveMapLearner:
         )
         self._command = None if self.motor.memory_ is None else self.motor.command()
         self._decision = None
+
+
+CHECKS: dict[str, Check] = {
+    **dict.fromkeys(("vigilance", "alpha", "stress_threshold", "ir_grasp_range", "max_speed", "dt"), POSITIVE),
+    "link_weight": ("a number in (0, 1)", lambda v: 0 < v < 1),
+    **dict.fromkeys(("reward_white_fraction", "colour_min_fraction"), UNIT),
+    "colour_region": EACH_UNIT,
+    **dict.fromkeys(
+        (
+            "gamma",
+            "stress_rate",
+            "grip_force_threshold",
+            "goal_pause",
+            "release_tolerance",
+            "release_speed",
+            "rest_landmark",
+            "empty_grasp_timeout",
+        ),
+        NON_NEGATIVE,
+    ),
+    "goals": NOT_EMPTY,
+}
+
+
+def cognitive_map_config_from_mapping(table: Mapping[str, Any]) -> dict[str, Any]:
+    """CognitiveMapLearner's keyword arguments from a protocol's `[learner.config]`, strictly
+    (learning.learner_config); `rng` is the session's, never the protocol's."""
+    return parse_config(CognitiveMapLearner, table, {CognitiveMapLearner: CHECKS}, skip=("rng",))

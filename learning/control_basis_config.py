@@ -1,37 +1,79 @@
-"""A ControlBasisConfig from a protocol's free-form `[learner.config]` table, strictly: unknown keys are
-refused with the list of valid ones (nested tables for `perception` and `look_around`)."""
+"""A ControlBasisConfig from a protocol's `[learner.config]` table, strictly (learning.learner_config): unknown
+keys, wrong types and values out of range are refused with the key path and what is valid; nested tables
+for `perception`, `look_around` and `reward`."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import fields, replace
 from typing import Any
 
-from learning.control_basis import ControlBasisError
 from learning.control_basis_background import LookAroundConfig
 from learning.control_basis_learner import ControlBasisConfig
+from learning.learner_config import (
+    AT_LEAST_ONE,
+    EACH_UNIT,
+    NON_NEGATIVE,
+    NON_POSITIVE,
+    NOT_EMPTY,
+    POSITIVE,
+    UNIT,
+    Check,
+    parse_config,
+)
 from learning.perception import PerceptionConfig
 from learning.q_learning import IntrinsicReward
 
-NESTED = {"perception": PerceptionConfig, "look_around": LookAroundConfig, "reward": IntrinsicReward}
-
-
-def _build(cls, table: Mapping[str, Any], where: str):
-    valid = {f.name: f for f in fields(cls)}
-    out = {}
-    for key, value in table.items():
-        if key not in valid:
-            raise ControlBasisError(f"{where}: unknown key {key!r}; keys: {sorted(valid)}")
-        if key in NESTED and where == "learner.config":
-            out[key] = _build(NESTED[key], value, f"{where}.{key}")
-        elif isinstance(value, list):
-            out[key] = tuple(tuple(v) if isinstance(v, list) else v for v in value)
-        elif key == "cameras":
-            out[key] = {k: tuple(v) for k, v in value.items()}
-        else:
-            out[key] = value
-    return replace(cls(), **out)
+PERCEPTION_CHECKS: dict[str, Check] = {
+    "fovy_deg": ("a number in (0, 180)", lambda v: 0 < v < 180),
+    "process_width": AT_LEAST_ONE,
+    "threshold": ("a number in [0, 255]", lambda v: 0 <= v <= 255),
+    "min_area": UNIT,
+    "other_min_area": UNIT,
+    "object_chromaticity": EACH_UNIT,
+    "position_smoothing": UNIT,
+    "silhouette": UNIT,
+    "position_jump": POSITIVE,
+    "ray_gap": POSITIVE,
+    **dict.fromkeys(
+        (
+            "chromaticity_tolerance",
+            "min_brightness",
+            "still_speed",
+            "background_offset",
+            "contact_force",
+            "release_force",
+        ),
+        NON_NEGATIVE,
+    ),
+}
+LOOK_AROUND_CHECKS: dict[str, Check] = {
+    "pans": NOT_EMPTY,
+    "tilts": NOT_EMPTY,
+    **dict.fromkeys(("wait_s", "settle_s", "tolerance", "still_speed"), NON_NEGATIVE),
+}
+CHECKS: dict[type, dict[str, Check]] = {
+    ControlBasisConfig: {
+        **dict.fromkeys(("alpha", "gamma", "epsilon", "min_accuracy"), UNIT),
+        **dict.fromkeys(("dt", "svm_c"), POSITIVE),
+        **dict.fromkeys(
+            (
+                "max_actions",
+                "max_action_steps",
+                "min_visits",
+                "window",
+                "samples_needed",
+                "max_samples",
+                "min_per_class",
+            ),
+            AT_LEAST_ONE,
+        ),
+        **dict.fromkeys(("entropy_threshold", "min_new"), NON_NEGATIVE),
+    },
+    IntrinsicReward: {"action_cost": NON_POSITIVE},
+    PerceptionConfig: PERCEPTION_CHECKS,
+    LookAroundConfig: LOOK_AROUND_CHECKS,
+}
 
 
 def config_from_mapping(table: Mapping[str, Any]) -> ControlBasisConfig:
-    return _build(ControlBasisConfig, table, "learner.config")
+    return parse_config(ControlBasisConfig, table, CHECKS)

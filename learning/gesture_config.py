@@ -1,38 +1,51 @@
-"""A GestureConfig from a protocol's `[learner.config]` table, strictly: unknown keys are refused with the
-list of valid ones (nested tables `perception`, `perception.base` and `look_around`)."""
+"""A GestureConfig from a protocol's `[learner.config]` table, strictly (learning.learner_config): unknown
+keys, wrong types and values out of range are refused with the key path and what is valid; nested tables
+`perception`, `perception.base` and `look_around`."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import fields, replace
 from typing import Any
 
-from learning.control_basis import ControlBasisError
 from learning.control_basis_background import LookAroundConfig
+from learning.control_basis_config import LOOK_AROUND_CHECKS, PERCEPTION_CHECKS
 from learning.gesture_learner import GestureConfig
-from learning.gesture_perception import GesturePerceptionConfig
+from learning.gesture_perception import FEATURES, GesturePerceptionConfig
+from learning.learner_config import (
+    AT_LEAST_ONE,
+    NON_NEGATIVE,
+    NON_POSITIVE,
+    NOT_EMPTY,
+    POSITIVE,
+    UNIT,
+    Check,
+    parse_config,
+)
 from learning.perception import PerceptionConfig
 
-NESTED = {"perception": GesturePerceptionConfig, "look_around": LookAroundConfig, "base": PerceptionConfig}
-IGNORED = ("camera",)  # read by the runner for the world's cameras, not by the learner
-
-
-def _build(cls, table: Mapping[str, Any], where: str):
-    valid = {f.name for f in fields(cls)}
-    out = {}
-    for key, value in table.items():
-        if key not in valid:
-            raise ControlBasisError(f"{where}: unknown key {key!r}; keys: {sorted(valid)}")
-        if key in NESTED and isinstance(value, Mapping) and key != "objects":
-            out[key] = _build(NESTED[key], value, f"{where}.{key}")
-        elif key in ("objects", "cameras") and isinstance(value, Mapping):
-            out[key] = {k: tuple(v) for k, v in value.items()}
-        elif isinstance(value, list):
-            out[key] = tuple(tuple(v) if isinstance(v, list) else v for v in value)
-        else:
-            out[key] = value
-    return replace(cls(), **out)
+CHECKS: dict[type, dict[str, Check]] = {
+    GestureConfig: {
+        **dict.fromkeys(("alpha", "gamma", "epsilon", "lam"), UNIT),
+        "action_cost": NON_POSITIVE,
+        "dt": POSITIVE,
+        **dict.fromkeys(("max_actions", "max_action_steps", "reach_steps", "min_per_class"), AT_LEAST_ONE),
+        "look_s": NON_NEGATIVE,
+        "objects": NOT_EMPTY,
+        "boundary": (
+            f"[feature, threshold [m], success below], feature one of {', '.join(FEATURES)}",
+            lambda b: b[0] in FEATURES,
+        ),
+    },
+    GesturePerceptionConfig: {
+        "objects": NOT_EMPTY,
+        **dict.fromkeys(("tolerance", "min_brightness", "min_area_px"), NON_NEGATIVE),
+        **dict.fromkeys(("max_area", "smoothing", "silhouette"), UNIT),
+        **dict.fromkeys(("ray_gap", "jump"), POSITIVE),
+    },
+    PerceptionConfig: PERCEPTION_CHECKS,
+    LookAroundConfig: LOOK_AROUND_CHECKS,
+}
 
 
 def gesture_config_from_mapping(table: Mapping[str, Any]) -> GestureConfig:
-    return _build(GestureConfig, {k: v for k, v in table.items() if k not in IGNORED}, "learner.config")
+    return parse_config(GestureConfig, table, CHECKS)

@@ -7,11 +7,13 @@ bounded joint speed, and ends the episode when the last one is reached.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from learning.learner import EpisodeInfo, EpisodeOutcome, LearnerStep, SensorFrame
+from learning.learner_config import NON_NEGATIVE, NOT_EMPTY, POSITIVE, Check, parse_config
 
 
 class ScriptedLearner:
@@ -84,3 +86,17 @@ class ScriptedLearner:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.episodes_run = int(state["episodes_run"])
+
+
+CHECKS: dict[str, Check] = {
+    "waypoints": NOT_EMPTY,
+    "max_speed": POSITIVE,
+    "tolerance": POSITIVE,
+    "linger": NON_NEGATIVE,
+    "dt": POSITIVE,
+}
+
+
+def scripted_config_from_mapping(table: Mapping[str, Any]) -> dict[str, Any]:
+    """ScriptedLearner's keyword arguments from a protocol's `[learner.config]`, strictly (learning.learner_config)."""
+    return parse_config(ScriptedLearner, table, {ScriptedLearner: CHECKS})

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from learning.learner import Learner
+from learning.learner_config import LearnerConfigError
 from learning.scripted import ScriptedLearner
 from studies.errors import StudiesError
 
@@ -16,17 +17,13 @@ if TYPE_CHECKING:  # protocol validation reads LEARNERS: this module imports no 
 
 
 def _scripted(protocol: Protocol, rng: np.random.Generator) -> Learner:
-    cfg = dict(protocol.learner.config)
-    waypoints = cfg.pop("waypoints", None)
-    if not waypoints:
-        raise StudiesError(f"{protocol.name}: learner 'scripted' needs [[learner.config.waypoints]]")
-    return ScriptedLearner([dict(w) for w in waypoints], **cfg)
+    return ScriptedLearner(**_scripted_config(protocol.learner.config))
 
 
 def _cognitive_map(protocol: Protocol, rng: np.random.Generator) -> Learner:
     from learning.cognitive_map_learner import CognitiveMapLearner
 
-    return CognitiveMapLearner(**dict(protocol.learner.config), rng=rng)
+    return CognitiveMapLearner(**_cognitive_map_config(protocol.learner.config), rng=rng)
 
 
 def _control_basis(protocol: Protocol, rng: np.random.Generator) -> Learner:
@@ -34,7 +31,6 @@ def _control_basis(protocol: Protocol, rng: np.random.Generator) -> Learner:
     import tempfile
     from pathlib import Path
 
-    from learning.control_basis_config import config_from_mapping
     from learning.control_basis_learner import ControlBasisLearner
     from learning.kinematics import RobotKinematics
     from sim.robots import robot_mjcf
@@ -43,16 +39,15 @@ def _control_basis(protocol: Protocol, rng: np.random.Generator) -> Learner:
         path = Path(tmp) / f"{protocol.robot}.xml"
         path.write_text(robot_mjcf(protocol.robot))
         kinematics = RobotKinematics(str(path))
-    return ControlBasisLearner(kinematics, rng, config_from_mapping(protocol.learner.config))
+    return ControlBasisLearner(kinematics, rng, _control_basis_config(protocol.learner.config))
 
 
 def _prospective(protocol: Protocol, rng: np.random.Generator) -> Learner:
     """Seed 000's learner: REACHGRAB repaired by prospective learning (gaze, pointing)."""
-    from learning.gesture_config import gesture_config_from_mapping
     from learning.gesture_learner import GestureLearner
 
     kinematics = _control_basis_kinematics(protocol)
-    return GestureLearner(kinematics, rng, gesture_config_from_mapping(protocol.learner.config))
+    return GestureLearner(kinematics, rng, _prospective_config(protocol.learner.config))
 
 
 def _control_basis_kinematics(protocol: Protocol):
@@ -68,11 +63,44 @@ def _control_basis_kinematics(protocol: Protocol):
         return RobotKinematics(str(path))
 
 
+# Each kind's config parser, the one its factory uses: `[learner.config]` -> the learner's config, or
+# learning.learner_config.LearnerConfigError naming the key path. Protocol validation calls it when a file
+# is loaded, so it imports no kinematics or MuJoCo (the learners' modules are pure).
+def _scripted_config(table: Mapping[str, Any]) -> Any:
+    from learning.scripted import scripted_config_from_mapping
+
+    return scripted_config_from_mapping(table)
+
+
+def _cognitive_map_config(table: Mapping[str, Any]) -> Any:
+    from learning.cognitive_map_learner import cognitive_map_config_from_mapping
+
+    return cognitive_map_config_from_mapping(table)
+
+
+def _control_basis_config(table: Mapping[str, Any]) -> Any:
+    from learning.control_basis_config import config_from_mapping
+
+    return config_from_mapping(table)
+
+
+def _prospective_config(table: Mapping[str, Any]) -> Any:
+    from learning.gesture_config import gesture_config_from_mapping
+
+    return gesture_config_from_mapping(table)
+
+
 LEARNERS: dict[str, Callable[[Protocol, np.random.Generator], Learner]] = {
     "scripted": _scripted,
     "cognitive_map": _cognitive_map,
     "control_basis": _control_basis,
     "prospective": _prospective,
+}
+LEARNER_CONFIGS: dict[str, Callable[[Mapping[str, Any]], Any]] = {
+    "scripted": _scripted_config,
+    "cognitive_map": _cognitive_map_config,
+    "control_basis": _control_basis_config,
+    "prospective": _prospective_config,
 }
 
 
@@ -80,4 +108,7 @@ def make_learner(protocol: Protocol, rng: np.random.Generator) -> Learner:
     kind = protocol.learner.kind
     if kind not in LEARNERS:
         raise StudiesError(f"{protocol.name}: learner {kind!r} is not available; learners: {sorted(LEARNERS)}")
-    return LEARNERS[kind](protocol, rng)
+    try:
+        return LEARNERS[kind](protocol, rng)
+    except LearnerConfigError as e:  # a config changed after loading (an ablation's overrides)
+        raise StudiesError(f"{protocol.name}: {e}") from e

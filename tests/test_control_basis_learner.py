@@ -215,12 +215,13 @@ def test_the_greedy_policy_reads_as_the_action_sequence_and_a_touch_rewards_once
 
 def test_the_protocol_config_is_read_strictly():
     from learning.control_basis_config import config_from_mapping
+    from learning.learner_config import LearnerConfigError
 
     c = config_from_mapping({"alpha": 0.2, "perception": {"learn_background": False}})
     assert c.alpha == 0.2 and not c.perception.learn_background
-    with pytest.raises(ControlBasisError, match="unknown key 'camera'"):  # the protocol's [world] says that
+    with pytest.raises(LearnerConfigError, match=r"learner\.config\.camera: unknown key"):  # the [world] says that
         config_from_mapping({"camera": {"width": 320}})
-    with pytest.raises(ControlBasisError, match="unknown key 'alhpa'"):
+    with pytest.raises(LearnerConfigError, match=r"learner\.config\.alhpa: unknown key"):
         config_from_mapping({"alhpa": 0.2})
-    with pytest.raises(ControlBasisError, match="perception: unknown key"):
+    with pytest.raises(LearnerConfigError, match=r"learner\.config\.perception\.treshold: unknown key"):
         config_from_mapping({"perception": {"treshold": 3}})

@@ -149,15 +149,18 @@ def test_the_full_protocols_show_000s_key_results(tmp_path, seed):
 
 
 def test_the_learner_config_is_strict_and_its_state_round_trips():
-    from learning.control_basis import ControlBasisError
     from learning.gesture_config import gesture_config_from_mapping
     from learning.gesture_learner import GestureLearner
+    from learning.learner_config import LearnerConfigError
 
-    c = gesture_config_from_mapping({"epsilon": 0.2, "boundary": ["obj_x", 1.14, True], "camera": {"width": 80},
+    c = gesture_config_from_mapping({"epsilon": 0.2, "boundary": ["obj_x", 1.14, True],
                                      "perception": {"base": {"process_width": 80}}})  # fmt: skip
     assert c.epsilon == 0.2 and c.perception.base.process_width == 80 and c.boundary == ("obj_x", 1.14, True)
-    with pytest.raises(ControlBasisError, match="unknown key 'telepathy'"):
+    assert not c.perception.base.learn_background  # a nested table changes its default, not PerceptionConfig()'s
+    with pytest.raises(LearnerConfigError, match=r"learner\.config\.perception\.telepathy: unknown key"):
         gesture_config_from_mapping({"perception": {"telepathy": 1}})
+    with pytest.raises(LearnerConfigError, match=r"learner\.config\.camera: unknown key"):  # the [world] says that
+        gesture_config_from_mapping({"camera": {"width": 80}})
     learner = GestureLearner(None, np.random.default_rng(0), c)
     assert learner.boundary.threshold == 1.14 and learner.entry == ("1", "X")  # REACHGRAB's state after ST(obj)
     learner.subs["gaze"].q.update(("X", "1", "0"), "st_human", 0.5)

@@ -12,7 +12,8 @@ Format 1 is the same without `[world]`; both load.
     seed = 0                        # integer >= 0; the CLI may override it
     [world]*        camera* = {width, height} [px], image_hz* (0 < Hz <= 100): the robot's camera images
                     (studies/protocols/world_spec.py; format 2 only; a key left out is the world's default)
-    [learner]       kind (studies.learners.LEARNERS), carry_across_participants (bool), config* (free table)
+    [learner]       kind (studies.learners.LEARNERS), carry_across_participants (bool), config* (the kind's
+                    keys, checked by its parser in studies.learners.LEARNER_CONFIGS; docs/protocols.md)
     [participants]  kind (PARTICIPANT_KINDS), training, test (int >= 0, sum >= 1), groups* (unique
                     strings), counterbalance* (COUNTERBALANCE, default "none"), counterbalance_phases*
                     (bool, default false), [[participants.profiles]] name (studies.participants.profiles.PROFILES),
@@ -390,9 +391,10 @@ def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Prot
     name = root.string("name")
     if not NAME_PATTERN.fullmatch(name):
         root.fail("name", f"invalid name {name!r}", "lower-case letters, digits, '_' and '-'")
-    from sim.robots import ROBOTS  # the registries, read here: importing this module stays light
+    from learning.learner_config import LearnerConfigError  # the registries, read here: this module stays light
+    from sim.robots import ROBOTS
     from sim.scenarios import SCENARIOS
-    from studies.learners import LEARNERS
+    from studies.learners import LEARNER_CONFIGS, LEARNERS
 
     robot = root.string("robot", choices=ROBOTS)
     scenario = root.string("scenario", choices=SCENARIOS)
@@ -404,6 +406,11 @@ def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Prot
         )
     world = parse_world(root.table("world", WORLD_KEYS), fmt) if "world" in data else WorldSpec()
     learner = root.table("learner", ("kind", "carry_across_participants", "config"))
+    learner_kind, learner_config = learner.string("kind", choices=LEARNERS), learner.free("config")
+    try:  # the kind's own parser, the one its factory runs: config errors are found here, not at run time
+        LEARNER_CONFIGS[learner_kind](learner_config)
+    except LearnerConfigError as e:
+        raise ProtocolError(file, e.key, e.problem, e.allowed) from e
     participants = _participants(root.table("participants", _PLAN_KEYS))
     consent = root.table("consent", ("version", "text"))
     phases = tuple(_phase(p) for p in root.tables("phases", _PHASE_KEYS))
@@ -426,9 +433,9 @@ def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Prot
         scenario=scenario,
         seed=root.integer("seed", 0),
         learner=LearnerSpec(
-            learner.string("kind", choices=LEARNERS),
+            learner_kind,
             learner.boolean("carry_across_participants"),
-            learner.free("config"),
+            learner_config,
         ),
         participants=participants,
         consent=Consent(consent.name("version"), consent.name("text")),
