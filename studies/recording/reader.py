@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import struct
@@ -10,7 +11,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import foxglove
 import numpy as np
+from foxglove import messages as fm
+from google.protobuf import descriptor_pb2, descriptor_pool, empty_pb2, message_factory
+from google.protobuf.message import DecodeError, Message
+from google.protobuf.unknown_fields import UnknownFieldSet
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader, make_reader
 
@@ -30,109 +36,66 @@ class RecordedMessage:
     data: Any
 
 
-# --- Minimal protobuf wire-format decoding, for foxglove.FrameTransforms only. ---
-# foxglove-sdk can encode but not decode, and the protobuf package is not a dependency; the wire
-# format of these few messages is small and fixed by the published Foxglove .proto files:
-#   FrameTransforms { repeated FrameTransform transforms = 1; }
-#   FrameTransform  { Timestamp timestamp = 1; string parent_frame_id = 2; string child_frame_id = 3;
-#                     Vector3 translation = 4; Quaternion rotation = 5; }
-#   Vector3 { double x = 1; double y = 2; double z = 3; }   Quaternion { double x, y, z, w = 1..4; }
-# proto3 omits fields equal to their default, so every missing number is 0.0.
+# --- Protobuf: the Foxglove messages through the protobuf package. ---
+# Typed classes come from the schemas, the FileDescriptorSets each MCAP file embeds (the reader's
+# own files through `message_class`; bare bytes, as review_index and the exporters hold, through the
+# foxglove-sdk's copy of the same schema). `proto_fields` is the schema-less view of any message.
 
-_DOUBLE = struct.Struct("<d")
+
+def message_class(schema_name: str, schema_data: bytes) -> type[Message]:
+    """The protobuf message class of a recorded schema (a serialised FileDescriptorSet), built once."""
+    return _message_class(schema_name, bytes(schema_data))
+
+
+@functools.cache
+def _message_class(schema_name: str, schema_data: bytes) -> type[Message]:
+    pool = descriptor_pool.DescriptorPool()
+    for file in descriptor_pb2.FileDescriptorSet.FromString(schema_data).file:
+        pool.Add(file)
+    try:
+        return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema_name))
+    except KeyError as exc:
+        raise RecordingError(f"schema {schema_name!r} is not in its FileDescriptorSet") from exc
+
+
+def _sdk_class(schema: foxglove.Schema) -> type[Message]:
+    return message_class(schema.name, schema.data)
+
+
+_DOUBLE, _FIXED64, _FIXED32 = struct.Struct("<d"), struct.Struct("<Q"), struct.Struct("<I")
 
 
 def proto_fields(buf: bytes | memoryview) -> Iterator[tuple[int, Any]]:
-    """(field number, value) pairs of one protobuf message; bytes for length-delimited fields."""
-    mv = memoryview(buf)
-    i, n = 0, len(mv)
-    while i < n:
-        key, i = _varint(mv, i)
-        field, wire = key >> 3, key & 7
-        if wire == 0:
-            value, i = _varint(mv, i)
-        elif wire == 1:
-            value, i = _DOUBLE.unpack_from(mv, i)[0], i + 8
-        elif wire == 2:
-            size, i = _varint(mv, i)
-            value, i = mv[i : i + size], i + size
-        elif wire == 5:
-            value, i = bytes(mv[i : i + 4]), i + 4
+    """(field number, value) pairs of one protobuf message read without its schema (protobuf's
+    UnknownFieldSet): ints for varints, floats for 64-bit fields (every such field here is a double),
+    bytes for length-delimited fields and 32-bit ones."""
+    try:
+        fields = UnknownFieldSet(empty_pb2.Empty.FromString(bytes(buf)))
+    except DecodeError as exc:
+        raise RecordingError(f"not a protobuf message: {exc}") from exc
+    for f in fields:
+        if f.wire_type == 1:
+            yield f.field_number, _DOUBLE.unpack(_FIXED64.pack(f.data))[0]
+        elif f.wire_type == 5:
+            yield f.field_number, _FIXED32.pack(f.data)
+        elif f.wire_type in (0, 2):
+            yield f.field_number, f.data
         else:
-            raise RecordingError(f"unsupported protobuf wire type {wire}")
-        yield field, value
+            raise RecordingError(f"unsupported protobuf wire type {f.wire_type}")
 
 
-def _varint(b: bytes | memoryview, i: int) -> tuple[int, int]:
-    v = b[i]
-    if v < 0x80:  # keys and short lengths: one byte, the common case
-        return v, i + 1
-    result, shift = v & 0x7F, 7
-    while True:
-        i += 1
-        v = b[i]
-        result |= (v & 0x7F) << shift
-        if v < 0x80:
-            return result, i + 1
-        shift += 7
-
-
-def _skip(b: bytes, i: int, wire: int) -> int:
-    if wire == 0:
-        return _varint(b, i)[1]
-    if wire == 2:
-        size, i = _varint(b, i)
-        return i + size
-    if wire in (1, 5):
-        return i + (8 if wire == 1 else 4)
-    raise RecordingError(f"unsupported protobuf wire type {wire}")
-
-
-def _doubles(b: bytes, i: int, end: int, out: list[float]) -> list[float]:
-    while i < end:
-        key, i = _varint(b, i)
-        field, wire = key >> 3, key & 7
-        if wire == 1 and 1 <= field <= len(out):
-            out[field - 1] = _DOUBLE.unpack_from(b, i)[0]
-            i += 8
-        else:
-            i = _skip(b, i, wire)
-    return out
-
-
-def _transforms(b: bytes) -> Iterator[tuple[str, str, list[float], list[float]]]:
-    """(parent, child, [x, y, z], [w, x, y, z]) per transform; hand-inlined, it is the replay hot path."""
-    i, n = 0, len(b)
-    while i < n:
-        key, i = _varint(b, i)
-        if key != 0x0A:  # not field 1 (transforms), length-delimited
-            i = _skip(b, i, key & 7)
-            continue
-        size, i = _varint(b, i)
-        end, parent, child = i + size, "", ""
-        pos, xyzw = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]
-        while i < end:
-            k, i = _varint(b, i)
-            field, wire = k >> 3, k & 7
-            if wire != 2:
-                i = _skip(b, i, wire)
-                continue
-            sz, i = _varint(b, i)
-            if field == 2:
-                parent = b[i : i + sz].decode()
-            elif field == 3:
-                child = b[i : i + sz].decode()
-            elif field == 4:
-                _doubles(b, i, i + sz, pos)
-            elif field == 5:
-                _doubles(b, i, i + sz, xyzw)
-            i += sz
-        yield parent, child, pos, [xyzw[3], xyzw[0], xyzw[1], xyzw[2]]
+def _transforms(b: bytes, cls: type[Message] | None = None) -> Iterator[tuple[str, str, list[float], list[float]]]:
+    """(parent, child, [x, y, z], [w, x, y, z]) per transform of a foxglove.FrameTransforms (`cls`: the
+    file's class for it; the foxglove-sdk's by default)."""
+    message = (cls or _sdk_class(fm.FrameTransforms.get_schema())).FromString(bytes(b))
+    for tf in message.transforms:
+        p, q = tf.translation, tf.rotation
+        yield tf.parent_frame_id, tf.child_frame_id, [p.x, p.y, p.z], [q.w, q.x, q.y, q.z]
 
 
 def decode_frame_transforms(data: bytes) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
     """Decode a foxglove.FrameTransforms message: [(parent, child, pos (3,), quat wxyz (4,))]."""
-    return [(p, c, np.array(pos), np.array(q)) for p, c, pos, q in _transforms(bytes(data))]
+    return [(p, c, np.array(pos), np.array(q)) for p, c, pos, q in _transforms(data)]
 
 
 def _ns(t: float | None) -> int | None:
@@ -240,8 +203,9 @@ class SessionReader:
         # keeps one parent, its latest: the body tree of a model does not change within a session.
         rows: dict[str, tuple[list[int], list[list[float]], list[list[float]]]] = {}
         parents: dict[str, str] = {}
-        for _, _, message in self._reader.iter_messages(topics=[ch.TOPIC_TF]):
-            for parent, child, pos, quat in _transforms(message.data):
+        for schema, _, message in self._reader.iter_messages(topics=[ch.TOPIC_TF]):
+            cls = message_class(schema.name, schema.data) if schema is not None else None
+            for parent, child, pos, quat in _transforms(message.data, cls):
                 times, ps, qs = rows.setdefault(child, ([], [], []))
                 times.append(message.log_time)
                 ps.append(pos)
