@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy import ndimage
 
 CAMERA_IN_BODY = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # columns: camera x, y, z
 # (stored head, current head) -> (rows, cols) [px, float]: where each current pixel lies in the stored view
@@ -82,24 +83,9 @@ def foreground_mask(image, background, valid=None, threshold: float = 30.0, open
 
 
 def label_components(mask: np.ndarray) -> np.ndarray:
-    """4-connected labels (the smallest flat index in each component; H·W for background), by min
-    propagation with pointer jumping: a few dozen vectorised rounds, no Python loop over pixels."""
-    H, W = mask.shape
-    none = H * W
-    lab = np.where(mask, np.arange(H * W).reshape(H, W), none)
-    while True:
-        m = lab.copy()
-        m[1:] = np.minimum(m[1:], lab[:-1])
-        m[:-1] = np.minimum(m[:-1], lab[1:])
-        m[:, 1:] = np.minimum(m[:, 1:], lab[:, :-1])
-        m[:, :-1] = np.minimum(m[:, :-1], lab[:, 1:])
-        flat = np.where(mask, m, none).ravel()
-        fg = flat < none
-        flat[fg] = flat[flat[fg]]  # jump to the label's own label: still inside the component, smaller
-        m = flat.reshape(H, W)
-        if np.array_equal(m, lab):
-            return lab
-        lab = m
+    """4-connected labels, 1, 2, ... in the raster order of each component's first pixel (0 for
+    background): scipy.ndimage's labelling."""
+    return ndimage.label(mask)[0]
 
 
 def find_segments(mask: np.ndarray, image: np.ndarray, min_area: int = 4) -> list[Segment]:

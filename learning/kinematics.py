@@ -25,12 +25,17 @@ class RobotKinematics:
         self.joint_names = tuple(self.model.names[j] for j in range(1, self.model.njoints))
         self._q_index = {self.model.names[j]: self.model.joints[j].idx_q for j in range(1, self.model.njoints)}
         self._v_index = {self.model.names[j]: self.model.joints[j].idx_v for j in range(1, self.model.njoints)}
+        self._frame_ids: dict[str, int] = {}
+        self._q: np.ndarray | None = None  # the configuration the data's placements are of
 
     def frame_id(self, body: str) -> int:
-        if not self.model.existFrame(body, pin.FrameType.BODY):
-            bodies = sorted(f.name for f in self.model.frames if f.type == pin.FrameType.BODY)
-            raise KinematicsError(f"no body frame {body!r}; bodies: {bodies}")
-        return self.model.getFrameId(body, pin.FrameType.BODY)
+        fid = self._frame_ids.get(body)
+        if fid is None:
+            if not self.model.existFrame(body, pin.FrameType.BODY):
+                bodies = sorted(f.name for f in self.model.frames if f.type == pin.FrameType.BODY)
+                raise KinematicsError(f"no body frame {body!r}; bodies: {bodies}")
+            fid = self._frame_ids[body] = self.model.getFrameId(body, pin.FrameType.BODY)
+        return fid
 
     def configuration(self, joints: Mapping[str, float]) -> np.ndarray:
         q = pin.neutral(self.model)
@@ -42,6 +47,8 @@ class RobotKinematics:
 
     def _update(self, joints: Mapping[str, float]) -> None:
         q = self.configuration(joints)
+        if self._q is not None and np.array_equal(q, self._q):
+            return  # a controller asks several things of one configuration in a step: computed once
         pin.forwardKinematics(self.model, self._data, q)
         pin.updateFramePlacements(self.model, self._data)
         self._q = q
