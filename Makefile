@@ -39,7 +39,7 @@ lint: setup
 
 # Test files run side by side on every core (pytest-xdist, a file a worker: module fixtures stay shared).
 test: setup lint
-	$(PY) -m pytest -q -n auto --dist loadfile
+	$(PY) -m pytest -q -n auto --dist loadfile --durations=15
 
 bench: setup
 	$(PY) benchmarks/bench_world.py
