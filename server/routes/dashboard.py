@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import inspect
 import io
+import shutil
+import tempfile
 import zipfile
+from enum import Enum
 from pathlib import Path as FilePath
 from typing import Annotated, Any
 
@@ -17,9 +20,11 @@ from fastapi import APIRouter, Path, Query, Request
 from fastapi.responses import FileResponse, HTMLResponse, Response
 from sqlalchemy import select
 from sqlalchemy.orm import Session as OrmSession
+from starlette.background import BackgroundTask
 
 from server.deps import Experimenter
 from server.study_participants import StudyPathError, recording_closed
+from studies.export import FORMATS, ExportError, export
 from studies.storage_models import PILOT, Study
 from web.pages import asset, render
 
@@ -27,6 +32,7 @@ router = APIRouter(tags=["dashboard"])
 StudyId = Annotated[int, Path(ge=1, le=2**31 - 1, description="the study's database id")]
 RowId = Annotated[int, Path(ge=1, le=2**31 - 1)]
 FINAL = ("completed", "aborted", "recovered")
+ExportFormat = Enum("ExportFormat", {name: name for name in FORMATS}, type=str)  # `dyad export --format`
 
 
 def _records(request: Request):
@@ -229,3 +235,30 @@ def report_zip(
                 z.write(f, f.relative_to(folder))
     headers = {"Content-Disposition": f'attachment; filename="study{study_id}_report.zip"'}
     return Response(buf.getvalue(), media_type="application/zip", headers=headers)
+
+
+@router.get("/api/studies/{study_id}/export/{fmt}", response_class=FileResponse)
+def export_zip(request: Request, who: Experimenter, study_id: StudyId, fmt: ExportFormat) -> FileResponse:
+    """The study's finished sessions exported as `dyad export --format FMT` does (a LeRobot v3.0 dataset,
+    BIDS-style tables or a Parquet table per channel), one zip of the export's folder; 409 while the study
+    has no finished session with a recording."""
+    _study(request, study_id)
+    work = FilePath(tempfile.mkdtemp(prefix=f"dyad-export-{study_id}-"))
+    try:
+        out = work / fmt.value
+        try:
+            export(_records(request).data_dir, fmt.value, out, study=str(study_id))
+        except ExportError as exc:
+            raise StudyPathError(409, f"study {study_id} cannot be exported yet: {exc}") from exc
+        archive = work / f"study{study_id}_{fmt.value}.zip"
+        with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
+            for f in sorted(out.rglob("*")):
+                if f.is_file():
+                    z.write(f, f.relative_to(out))
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    return FileResponse(  # streamed from disk; the folder goes once it is sent
+        archive, media_type="application/zip", filename=archive.name,
+        background=BackgroundTask(shutil.rmtree, work, ignore_errors=True),
+    )  # fmt: skip
