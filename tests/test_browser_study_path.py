@@ -100,7 +100,8 @@ def test_the_dashboard_shows_studies_live_sessions_participants_and_curves(studi
         page.locator("#live tbody tr").first.wait_for()
         page.locator("#participants tbody tr").first.wait_for()
         wait_for(lambda: page.locator("#curve").get_attribute("data-points") == "3", what="the curve's points")
-        assert page.locator("#curve circle").count() == 3 and page.locator("#curve polyline").count() == 1
+        assert page.locator("#curve").get_attribute("data-series") == "2"  # P01's 3 rounds, the pilot's none yet
+        assert page.locator("#curve canvas").count() == 1 and "P01 s1" in page.locator("#curve .u-legend").inner_text()
         assert sid in page.locator("#live").inner_text() and "P02" in page.locator("#live").inner_text()
         people = page.locator("#participants").inner_text()
         assert "P01" in people and PID in people and "v2" in people

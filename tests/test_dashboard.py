@@ -82,7 +82,10 @@ def test_the_dashboard_page_loads_nothing_from_elsewhere(tmp_path):
         assert page.status_code == 200 and "experimenter's dashboard" in page.text
         sources = re.findall(r'(?:src|href)="([^"]+)"', page.text)
         assert sources and all(s.startswith("/") for s in sources), sources
-        for name in ("dashboard.js", "study.js", "study.css"):
+        for name in ("dashboard.js", "study.js", "study.css", "uPlot.iife.min.js", "uPlot.min.css"):
             asset = client.get(f"/static/study/{name}")
             text = asset.text.replace('"http://www.w3.org/2000/svg"', "")  # SVG's namespace name, not a fetch
-            assert asset.status_code == 200 and "http://" not in text and "https://" not in text
+            text = text.replace("/*! https://github.com/leeoniya/uPlot (v1.6.32) */", "")  # its banner comment
+            assert asset.status_code == 200 and "http://" not in text and "https://" not in text, name
+        licence = client.get("/static/study/uPlot.LICENSE")  # the vendored chart library's licence, beside it
+        assert licence.status_code == 200 and "MIT License" in licence.text

@@ -13,7 +13,11 @@ from pathlib import Path
 from string import Template
 
 STATIC = Path(__file__).resolve().parent / "static"
-ASSETS = {"study.css": "text/css", "study.js": "text/javascript", "dashboard.js": "text/javascript"}
+ASSETS = {
+    "study.css": "text/css", "study.js": "text/javascript", "dashboard.js": "text/javascript",
+    # uPlot 1.6.32 (npm `uplot`, MIT: uPlot.LICENSE), the dashboard's chart, served here rather than from a CDN
+    "uPlot.iife.min.js": "text/javascript", "uPlot.min.css": "text/css", "uPlot.LICENSE": "text/plain",
+}  # fmt: skip
 
 
 class Markup(str):

@@ -78,40 +78,37 @@ function selectStudy(s) {
 
 const COLOURS = ["#2f6fde", "#d9480f", "#1f8a4c", "#9c36b5", "#e67700", "#0b7285", "#c2255c", "#5c940d"];
 
+let chart = null, chartShape = "";
+
 function drawCurves(curves) {
-  const svg = $("curve"), W = 560, H = 260, L = 44, R = 70, T = 14, B = 30;
-  const points = curves.flatMap((c) => c.episodes.map((e) => e.reward));
+  // uPlot (web/static/uPlot.iife.min.js, MIT): x the episode index, one series per session, its points marked.
+  const box = $("curve");
   const n = Math.max(1, ...curves.map((c) => c.episodes.length ? c.episodes[c.episodes.length - 1].index + 1 : 0));
-  let lo = Math.min(0, ...points), hi = Math.max(1, ...points);
-  if (hi - lo < 1e-9) hi = lo + 1;
-  const x = (i) => L + (W - L - R) * (n === 1 ? 0.5 : i / (n - 1));
-  const y = (v) => T + (H - T - B) * (1 - (v - lo) / (hi - lo));
-  const ns = "http://www.w3.org/2000/svg";
-  const node = (tag, attrs, text) => {
-    const e = document.createElementNS(ns, tag);
-    for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);
-    if (text != null) e.textContent = text;
-    return e;
-  };
-  const parts = [node("line", { x1: L, y1: y(lo), x2: W - R, y2: y(lo), stroke: "#99a" }),
-    node("line", { x1: L, y1: T, x2: L, y2: H - B, stroke: "#99a" }),
-    node("text", { x: L - 6, y: y(hi) + 4, "text-anchor": "end", "font-size": 11 }, hi.toFixed(2)),
-    node("text", { x: L - 6, y: y(lo) + 4, "text-anchor": "end", "font-size": 11 }, lo.toFixed(2)),
-    node("text", { x: (W + L) / 2, y: H - 8, "text-anchor": "middle", "font-size": 11 }, "episode (of " + n + ")")];
-  curves.forEach((c, k) => {
-    const colour = COLOURS[k % COLOURS.length];
-    const pts = c.episodes.map((e) => x(e.index) + "," + y(e.reward)).join(" ");
-    if (c.episodes.length > 1) parts.push(node("polyline", { points: pts, fill: "none", stroke: colour, "stroke-width": 2 }));
-    c.episodes.forEach((e) => parts.push(node("circle", { cx: x(e.index), cy: y(e.reward), r: 3.5, fill: colour },
-      null)));
-    if (c.episodes.length) {
-      const last = c.episodes[c.episodes.length - 1];
-      parts.push(node("text", { x: x(last.index) + 6, y: y(last.reward) - 6, "font-size": 11, fill: colour },
-        c.participant + " s" + c.session));
-    }
+  const xs = Array.from({ length: n }, (_, i) => i);
+  const ys = curves.map((c) => {
+    const row = new Array(n).fill(null);
+    for (const e of c.episodes) row[e.index] = e.reward;
+    return row;
   });
-  svg.replaceChildren(...parts);
-  svg.dataset.points = String(points.length);
+  const rewards = curves.flatMap((c) => c.episodes.map((e) => e.reward));
+  const shape = curves.map((c) => c.session).join(",") + "|" + box.clientWidth;
+  if (chart === null || shape !== chartShape) {  // new sessions or a new width: a new chart, else new data
+    if (chart !== null) chart.destroy();
+    chart = new uPlot({
+      width: box.clientWidth || 560, height: 260, legend: { show: curves.length > 0 },
+      scales: { x: { time: false, range: (u, a, b) => (a === b ? [a - 0.5, b + 0.5] : [a, b]) },
+        y: { range: (u, a, b) => [Math.min(0, a ?? 0), Math.max(1, b ?? 1)] } },  // 0..1 at least, as rewards are
+      axes: [{ label: "episode", incrs: [1, 2, 5, 10, 20, 50, 100] }, { label: "reward" }],
+      series: [{ label: "episode" }, ...curves.map((c, k) => ({
+        label: c.participant + " s" + c.session, stroke: COLOURS[k % COLOURS.length], width: 2, spanGaps: true,
+        points: { show: true, size: 7, fill: COLOURS[k % COLOURS.length] },
+      }))],
+    }, [xs, ...ys], box);
+    chartShape = shape;
+  }
+  chart.setData([xs, ...ys]);
+  box.dataset.points = String(rewards.length);
+  box.dataset.series = String(curves.length);
 }
 
 async function refreshStudy() {
@@ -181,5 +178,11 @@ $("report-zip").addEventListener("click", () => {
   $("report-note").textContent = "Building the report…";
   download("/api/studies/" + studyId + "/report.zip" + pilotsQuery(), "study" + studyId + "_report.zip").then(
     () => { $("report-note").textContent = ""; }, (e) => { $("report-note").textContent = e.message; });
+});
+for (const button of document.querySelectorAll("button.export")) button.addEventListener("click", () => {
+  const fmt = button.dataset.format;  // the study's finished sessions, as `dyad export --format` writes them
+  $("export-note").textContent = "Exporting (" + fmt + ")…";
+  download("/api/studies/" + studyId + "/export/" + fmt, "study" + studyId + "_" + fmt + ".zip").then(
+    () => { $("export-note").textContent = ""; }, (e) => { $("export-note").textContent = e.message; });
 });
 if (token) start();
