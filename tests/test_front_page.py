@@ -63,7 +63,9 @@ def test_protocols_of_the_lab_are_listed_escaped_and_broken_ones_left_out(tmp_pa
     with studio(tmp_path, protocol_dir=lab, open_studies=["lab_study", "broken", "not_a_protocol"]) as client:
         page = client.get("/").text
         assert study_links(page) == {"lab_study"}
-        assert "<script>" not in page and "&lt;script&gt;alert(1)&lt;/script&gt; &amp; &quot;more&quot;" in page
+        assert (
+            "<script>" not in page and "&lt;script&gt;alert(1)&lt;/script&gt; &amp; &#34;more&#34;" in page
+        )
 
 
 def test_the_api_docs_load_everything_from_the_app(tmp_path):

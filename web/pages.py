@@ -1,18 +1,20 @@
-"""The studio's own browser pages: HTML templates and their CSS/JS under web/static, filled in by the server.
+"""The studio's own browser pages: Jinja2 templates under web/templates, their CSS/JS under web/static.
 
-Templates use `string.Template` placeholders (`$name`), so the pages' CSS and JavaScript braces need no
-escaping; every value is HTML-escaped here unless passed as `Markup`. No page loads anything from
-another site: the studio and its browser tests run offline.
+Autoescape is on: every value a page shows is HTML-escaped, values given to scripts go through `tojson`
+(which escapes <, > and & too), and protocol texts become paragraphs through the `paragraphs` filter. No
+page loads anything from another site: the studio and its browser tests run offline.
 """
 
 from __future__ import annotations
 
-import html
 from functools import lru_cache
 from pathlib import Path
-from string import Template
+
+from jinja2 import Environment, FileSystemLoader, StrictUndefined
+from markupsafe import Markup
 
 STATIC = Path(__file__).resolve().parent / "static"
+TEMPLATES = Path(__file__).resolve().parent / "templates"
 ASSETS = {
     "study.css": "text/css", "study.js": "text/javascript", "dashboard.js": "text/javascript",
     # uPlot 1.6.32 (npm `uplot`, MIT: uPlot.LICENSE), the dashboard's chart, served here rather than from a CDN
@@ -20,29 +22,29 @@ ASSETS = {
 }  # fmt: skip
 
 
-class Markup(str):
-    """HTML that is inserted as it is (built here from escaped parts)."""
+def paragraphs(text: str) -> Markup:
+    """Plain text (a protocol's consent or instructions) as escaped HTML paragraphs, a blank line apart."""
+    parts = [p.strip() for p in text.replace("\r\n", "\n").split("\n\n") if p.strip()]
+    return Markup("").join(Markup("<p>{}</p>").format(Markup("<br>").join(p.split("\n"))) for p in parts)
 
 
-@lru_cache(maxsize=32)
-def _template(name: str) -> Template:
-    return Template((STATIC / name).read_text(encoding="utf-8"))
+@lru_cache(maxsize=1)
+def environment() -> Environment:
+    env = Environment(
+        loader=FileSystemLoader(TEMPLATES), autoescape=True, undefined=StrictUndefined, keep_trailing_newline=True
+    )
+    env.filters["paragraphs"] = paragraphs
+    return env
 
 
 def render(name: str, **values: object) -> str:
-    escaped = {k: v if isinstance(v, Markup) else html.escape(str(v), quote=True) for k, v in values.items()}
-    return _template(name).substitute(escaped)
+    """The page `name` of web/templates with `values`; a value the template names but is not given raises."""
+    return environment().get_template(name).render(**values)
 
 
-def paragraphs(text: str) -> Markup:
-    """Plain text (a protocol's consent or instructions) as escaped HTML paragraphs."""
-    parts = [p.strip() for p in text.replace("\r\n", "\n").split("\n\n") if p.strip()]
-    return Markup("".join(f"<p>{html.escape(p).replace(chr(10), '<br>')}</p>" for p in parts))
-
-
-def notice(title: str, message: str, study: str = "") -> str:
+def notice(title: str, message: str) -> str:
     """A plain page for errors and ends (expired place, full study, withdrawn)."""
-    return render("notice.html", title=title, message=message, study=study)
+    return render("notice.html", title=title, message=message)
 
 
 def asset(name: str) -> tuple[bytes, str] | None:

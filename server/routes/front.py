@@ -3,13 +3,13 @@
 The page holds no token or secret: it links the dashboard (which asks for the experimenter's token) and
 the study links of the protocols open to them, as the study path decides (`Settings.open_studies`, the
 built-in protocols and those of `Settings.protocol_dir`). Protocol names and descriptions come from files,
-so everything shown is HTML-escaped (`web.pages.render`). The API docs themselves (`/docs`, `/redoc`) are
-FastAPI's, with their Swagger UI and ReDoc assets served by the app (fastapi-offline), not a CDN.
+so everything shown is HTML-escaped (`web.pages.render`: Jinja2 with autoescape). The API docs themselves
+(`/docs`, `/redoc`) are FastAPI's, with their Swagger UI and ReDoc assets served by the app
+(fastapi-offline), not a CDN.
 """
 
 from __future__ import annotations
 
-import html
 import re
 from importlib.metadata import PackageNotFoundError, version
 
@@ -17,7 +17,7 @@ from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse
 
 from server.schemas import API_VERSION
-from web.pages import Markup, render
+from web.pages import render
 
 router = APIRouter(include_in_schema=False)
 _PAGE = {"Cache-Control": "no-store", "X-Frame-Options": "DENY"}
@@ -56,20 +56,7 @@ def open_studies(request: Request) -> list[tuple[str, str]]:
     return out
 
 
-def _study_list(studies: list[tuple[str, str]]) -> Markup:
-    if not studies:
-        return Markup('<p class="small">No protocol is open to study links here.</p>')
-    rows = []
-    for name, description in studies:
-        path = html.escape(f"/study/{name}/join", quote=True)
-        rows.append(f'<tr><td><a href="{path}"><code>{path}</code></a></td><td>{html.escape(description)}</td></tr>')
-    return Markup(f'<table class="links"><thead><tr><th>study link</th><th>what it is</th></tr></thead>'
-                  f'<tbody>{"".join(rows)}</tbody></table>')  # fmt: skip
-
-
 @router.get("/", response_class=HTMLResponse)
 def front_page(request: Request) -> HTMLResponse:
-    page = render(
-        "front.html", studies=_study_list(open_studies(request)), api_version=API_VERSION, version=package_version()
-    )
+    page = render("front.html", studies=open_studies(request), api_version=API_VERSION, version=package_version())
     return HTMLResponse(page, headers=_PAGE)

@@ -7,7 +7,6 @@ rate limited per client address (`Settings.study_requests_per_minute`): a flood 
 
 from __future__ import annotations
 
-import json
 import secrets
 from typing import Annotated
 
@@ -20,7 +19,7 @@ from limits.strategies import MovingWindowRateLimiter
 from server.auth import new_participant_token, token_hash
 from server.schemas import ConsentIn, Ident, WithdrawIn
 from server.study_participants import StudyInfo, StudyParticipants, StudyPathError
-from web.pages import Markup, notice, paragraphs, render
+from web.pages import notice, render
 
 COOKIE = "dyad_study"
 StudyName = Annotated[str, Path(pattern=r"^[a-z0-9][a-z0-9_-]{0,63}$", description="the study's protocol name")]
@@ -54,10 +53,6 @@ def service(request: Request) -> StudyParticipants:
 
 
 Service = Annotated[StudyParticipants, Depends(service)]
-
-
-def js(value) -> Markup:
-    return Markup(json.dumps(value).replace("<", "\\u003c"))
 
 
 def _token(request: Request) -> str | None:
@@ -105,9 +100,8 @@ def join(
     p = info.plan.protocol
     ids = {"PROLIFIC_PID": PROLIFIC_PID, "STUDY_ID": STUDY_ID, "SESSION_ID": SESSION_ID}
     page = render(
-        "consent.html", title=p.description or p.name, version=p.consent.version, text=paragraphs(p.consent.text),
-        study_json=js(study), ids_json=js({k: v for k, v in ids.items() if v is not None}),
-        version_json=js(p.consent.version), hash_json=js(p.consent.text_hash),
+        "consent.html", title=p.description or p.name, version=p.consent.version, text=p.consent.text,
+        study=study, ids={k: v for k, v in ids.items() if v is not None}, text_hash=p.consent.text_hash,
     )  # fmt: skip
     return HTMLResponse(page, headers=_PAGE)
 
@@ -148,8 +142,7 @@ def instructions(request: Request, study: StudyName, studies: Service):
     e = studies.enrollment(info, _token(request))
     p = info.plan.protocol
     code = studies.records.db.get_participant(e.participant_id).code
-    page = render("instructions.html", title=p.description or p.name, code=code, text=paragraphs(p.instructions),
-                  study_json=js(study))  # fmt: skip
+    page = render("instructions.html", title=p.description or p.name, code=code, text=p.instructions, study=study)
     return HTMLResponse(page, headers=_PAGE)
 
 
@@ -177,7 +170,7 @@ def complete(request: Request, study: StudyName, studies: Service):
     e = studies.enrollment(info, _token(request))
     p = info.plan.protocol
     code = studies.records.db.get_participant(e.participant_id).code
-    page = render("complete.html", title=p.description or p.name, code=code, study=study, study_json=js(study))
+    page = render("complete.html", title=p.description or p.name, code=code, study=study)
     return HTMLResponse(page, headers=_PAGE)
 
 
@@ -200,7 +193,7 @@ def withdraw(request: Request, study: StudyName, studies: Service, body: Withdra
 @router.get("/withdrawn", response_class=HTMLResponse, summary="After a withdrawal")
 def withdrawn(study: StudyName):
     message = "You have withdrawn from the study. Everything recorded about you has been deleted."
-    return HTMLResponse(notice("Withdrawn", message, study), headers=_PAGE)
+    return HTMLResponse(notice("Withdrawn", message), headers=_PAGE)
 
 
 def start(app: FastAPI, registry, settings) -> None:
