@@ -1,7 +1,7 @@
 """`dyad export` of a 1-hour session: throughput (frames per second) and peak memory, per format.
 
 The session is synthesised with the studio's own writer (SessionRecorder) at the rates a session records
-(studies/session_log.py LogRates): joint states at 50 Hz (one LeRobot frame each), 12 moving bodies on
+(studies/run/session_log.py LogRates): joint states at 50 Hz (one LeRobot frame each), 12 moving bodies on
 /tf at 20 Hz, an 80x60 camera at 1 Hz, and per minute one episode in which the person takes the wrist for
 20 s (a grab and 100 Hz drags: kinesthetic teaching) and shows the card for 2 s. Its rows go into a
 `dyad.db` beside it, as `dyad run` leaves them. Each measurement runs in a fresh process, whose peak

@@ -29,15 +29,15 @@ use_egl()  # before anything imports MuJoCo
 import numpy as np  # noqa: E402
 
 from sim.world import World  # noqa: E402
-from studies.clock import FastClock  # noqa: E402
-from studies.learners import make_learner  # noqa: E402
 from studies.participants.profiles import make_participant  # noqa: E402
 from studies.protocols.protocol import load_named  # noqa: E402
 from studies.protocols.schedule import compile_schedule  # noqa: E402
-from studies.runner import world_config_for  # noqa: E402
-from studies.seeding import learner_rng  # noqa: E402
-from studies.session import Session  # noqa: E402
-from studies.session_log import LogRates, SessionLog  # noqa: E402
+from studies.run.clock import FastClock  # noqa: E402
+from studies.run.learners import make_learner  # noqa: E402
+from studies.run.runner import world_config_for  # noqa: E402
+from studies.run.seeding import learner_rng  # noqa: E402
+from studies.run.session import Session  # noqa: E402
+from studies.run.session_log import LogRates, SessionLog  # noqa: E402
 
 
 class NullRecorder:
@@ -157,9 +157,7 @@ def main() -> None:
     parser.add_argument("--katana-ticks", type=int, default=3000, help="of the pick_and_place session; 0: skip")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
-    print(
-        "| session (learner) | ticks | learner act+update [µs/tick] | World.step [µs/tick] | learner / world |"
-    )
+    print("| session (learner) | ticks | learner act+update [µs/tick] | World.step [µs/tick] | learner / world |")
     print("|---|---|---|---|---|")
     t = measure("declarative", args.ticks, args.seed)
     report("declarative (control_basis): the look at the empty table", t.select(lambda p: p == "background"))

@@ -22,14 +22,14 @@ use_egl()  # before anything imports MuJoCo
 import numpy as np  # noqa: E402
 
 from sim.world import World, WorldConfig  # noqa: E402
-from studies.clock import FastClock  # noqa: E402
-from studies.learners import make_learner  # noqa: E402
 from studies.participants.profiles import make_participant  # noqa: E402
 from studies.protocols.protocol import load_named  # noqa: E402
 from studies.protocols.schedule import compile_schedule  # noqa: E402
 from studies.recording.writer import SessionRecorder  # noqa: E402
-from studies.session import Session  # noqa: E402
-from studies.session_log import LogRates, SessionLog  # noqa: E402
+from studies.run.clock import FastClock  # noqa: E402
+from studies.run.learners import make_learner  # noqa: E402
+from studies.run.session import Session  # noqa: E402
+from studies.run.session_log import LogRates, SessionLog  # noqa: E402
 
 
 class NullRecorder:

@@ -36,9 +36,9 @@ from server.routes.sessions import router as api_router
 from server.schemas import API_VERSION, clean_errors
 from server.sessions import SessionNotFoundError, SessionRegistry
 from server.settings import Settings, experimenter_token, get_settings
-from server.study_records import StudyRecords
 from sim.errors import SimError
 from studies.errors import StorageError, StudiesError
+from studies.run.study_records import StudyRecords
 
 log = logging.getLogger(__name__)
 

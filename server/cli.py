@@ -43,7 +43,7 @@ def _protocols(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from studies.runner import run_protocol
+    from studies.run.runner import run_protocol
 
     summary = run_protocol(args.protocol, args.seed, args.out, args.participants, progress=not args.quiet)
     print(f"{summary['protocol']}: {summary['participants']} participants; summary in {args.out}/summary.json")
@@ -87,7 +87,7 @@ def _review(args: argparse.Namespace) -> int:
 
 
 def _resim(args: argparse.Namespace) -> int:
-    from studies.resimulate import resimulate_main
+    from studies.run.resimulate import resimulate_main
 
     return resimulate_main(args.file, args.out, args.config, args.protocol)
 

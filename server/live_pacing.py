@@ -12,8 +12,8 @@ from __future__ import annotations
 import time
 
 from server.input_queue import InputQueue
-from studies.clock import FastClock, RealTimeClock
 from studies.participants.participant import Participant, RealParticipant
+from studies.run.clock import FastClock, RealTimeClock
 
 LATE_TICK = 0.005  # [s] behind real time: a late step (the Session's own threshold)
 LATE_FRAME = 0.5 / 30.0  # [s] behind real time: a late frame (half a frame period)

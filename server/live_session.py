@@ -11,7 +11,7 @@ resume. Everything else talks to it through the thread-safe `submit` and the con
 set flags; what comes out is `status()` (plain values) and the viewer.
 
 Free play is such a session too: the robot holds still (`learning.hold_still`), no judge, one episode
-that goes on until stopped, nothing recorded (`studies.free_play`). A study session
+that goes on until stopped, nothing recorded (`studies.run.free_play`). A study session
 (`server.study_session`) runs a protocol's participant in the same loop, with its learner, recording and
 database rows. `learner_factory()` gives free play another robot (a test's crashing one).
 """
@@ -31,8 +31,8 @@ from server.live_pacing import LiveParticipant, PacedClock
 from sim.input_rules import InputRules
 from sim.inputs import HumanInput
 from sim.observation import Observation
-from studies.free_play import NullLog, free_play_schedule
-from studies.session import Session
+from studies.run.free_play import NullLog, free_play_schedule
+from studies.run.session import Session
 
 log = logging.getLogger(__name__)
 

@@ -22,8 +22,8 @@ from pathlib import Path
 from server.auth import new_participant_token, token_hash
 from server.errors import InvalidRequestError, ServerError, SessionLimitError
 from server.live_session import LiveSession
-from server.study_records import StudyPlan, StudyRecords
 from sim.scenarios import get_scenario
+from studies.run.study_records import StudyPlan, StudyRecords
 
 MAX_KEPT = 200  # stopped sessions remembered for their status
 
@@ -94,7 +94,7 @@ class SessionRegistry:
 
         With `protocol`: participant `participant` (0 is P01) of the protocol compiled with `seed` (default:
         the protocol's); else free play in `scenario` (default katana_pick_place) with `seed` (default 0).
-        `plan_options` sets further fields of the study's `StudyPlan` (see server/study_records.py); without
+        `plan_options` sets further fields of the study's `StudyPlan` (see studies/run/study_records.py); without
         a `participant_id` there (one who joined through a study link), the session is the experimenter's
         own: a pilot of that slot, with a participant row of its own.
         """
@@ -159,9 +159,9 @@ class SessionRegistry:
 
     def plan(self, protocol: str, seed: int | None, participant: int, paced: bool = False) -> StudyPlan:
         """Load and compile a protocol for one live participant; InvalidRequestError naming what is valid."""
-        from studies.learners import LEARNERS
         from studies.protocols.protocol import load_protocol
         from studies.protocols.schedule import compile_schedule
+        from studies.run.learners import LEARNERS
 
         files = self.protocols()
         if protocol not in files:

@@ -33,7 +33,7 @@ from server.assignment import SlotUse, choose_slot
 from server.auth import new_participant_token, token_hash
 from server.errors import ServerError, SessionLimitError
 from server.sessions import SessionRegistry
-from server.study_records import StudyPlan, StudyRecords
+from studies.run.study_records import StudyPlan, StudyRecords
 
 log = logging.getLogger(__name__)
 
@@ -238,7 +238,7 @@ class StudyParticipants:
             path = self.records.checkpoint_path(name, person.code, row.id)
             if not path.exists():
                 continue
-            from studies.checkpoint import Checkpoint
+            from studies.run.checkpoint import Checkpoint
 
             cursor = Checkpoint.load(path).cursor
             episodes = db.episodes_of(row.id)

@@ -4,7 +4,7 @@ The session loop is the live session's (`server.live_session`: the paced clock, 
 the one InputQueue, publishing and pausing in `on_tick`); what a study adds is what a headless run builds
 (DESIGN §2: live and headless share the loop; only the clock and the participant source differ): the
 World in the protocol's `[world]`, the protocol's learner, a `SessionLog` over a `SessionRecorder` with
-the recording's metadata (`studies.recording_metadata`), and the database rows (`StudyRecords`).
+the recording's metadata (`studies.recording.metadata`), and the database rows (`StudyRecords`).
 
 Stop sets the Session's `stop_requested`: the episode under way ends as `stopped`, the recording is
 closed and the session row marked `aborted` (`completed` when every episode ran). A crash does the same
@@ -23,8 +23,8 @@ import threading
 from typing import Any
 
 from server.live_session import STATE_WORDS, LiveSession
-from server.study_records import FINAL, StudyPlan, StudyRecords
-from studies.session_log import SessionLog
+from studies.run.session_log import SessionLog
+from studies.run.study_records import FINAL, StudyPlan, StudyRecords
 
 log = logging.getLogger(__name__)
 
@@ -81,7 +81,7 @@ class StudyLiveSession(LiveSession):
     # -- the session thread ---------------------------------------------------------------------------
     def _make_world(self):
         from sim.world import World
-        from studies.runner import world_config_for
+        from studies.run.runner import world_config_for
 
         world = World(self._world_config or world_config_for(self.plan.protocol))  # the protocol's [world]
         first = self.plan.schedule.episodes[0]
@@ -106,7 +106,7 @@ class StudyLiveSession(LiveSession):
 
     def _run_session(self) -> None:
         from studies.recording.writer import SessionRecorder
-        from studies.session_log import LogRates
+        from studies.run.session_log import LogRates
 
         world, plan, ps = self.world, self.plan, self.plan.schedule
         learner, self.learner_source = self.records.make_learner(plan)
@@ -132,7 +132,7 @@ class StudyLiveSession(LiveSession):
     def _resume(self, session) -> None:
         """Pick up where a checkpoint left off (a participant back after their session ended): its world
         state, at the schedule's episode `resume_at`; the learner's state came with `make_learner`."""
-        from studies.checkpoint import Checkpoint
+        from studies.run.checkpoint import Checkpoint
 
         self.world.set_state(Checkpoint.load(self.plan.start_from).world)
         session.resume(self.plan.resume_at)

@@ -21,7 +21,7 @@ from sqlalchemy import (
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 SCHEMA_VERSION = 2  # 2: annotations (review) and enrollments (participants who joined through a study link)
-PILOT = "pilot"  # an experimenter's own session of a schedule slot (server/study_records.py): never in the data
+PILOT = "pilot"  # an experimenter's own session of a schedule slot (studies/run/study_records.py): never in the data
 PARTICIPANT_ROLES = ("training", "test", PILOT)  # a string column: `pilot` needed no schema change
 PARTICIPANT_STATUSES = ("enrolled", "consented", "active", "completed", "withdrawn")
 ENROLLMENT_STATES = ("consented", "running", "completed", "abandoned")  # see server/study_participants.py

@@ -24,7 +24,7 @@ pytestmark = BROWSER_MARKS
 
 @pytest.fixture(scope="module")
 def studio():
-    from studies.runner import run_protocol
+    from studies.run.runner import run_protocol
 
     data = Path(tempfile.mkdtemp())
     run_protocol("demo", 0, data, participants=1, progress=False)  # session 1 of data/dyad.db

@@ -13,7 +13,7 @@ from test_cli import DYAD, bare_env, free_port
 from waiting import wait_for
 
 from studies.recording.salvage import is_finished
-from studies.runner import run_protocol
+from studies.run.runner import run_protocol
 
 
 @pytest.fixture(scope="module")

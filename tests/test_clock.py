@@ -2,7 +2,7 @@
 
 import time
 
-from studies.clock import FastClock, RealTimeClock
+from studies.run.clock import FastClock, RealTimeClock
 
 DT = 0.01  # [s] one control step
 

@@ -13,7 +13,7 @@ import pytest
 from studies.protocols.protocol import load_named, load_protocol
 from studies.protocols.schedule import ObjectPlacement, ScheduledEpisode, compile_schedule
 from studies.results.declarative import TARGET, episodes_to_policy
-from studies.session import EpisodeResult
+from studies.run.session import EpisodeResult
 
 PHASES = {
     "background": 1,
@@ -136,7 +136,7 @@ def _check(summary: dict, max_episodes: int = 15) -> None:
 @pytest.mark.timeout(1800)  # a hang guard only: ~7 min of one core quiet (79 episodes, perception-bound), twice
 def test_the_study_runs_headless_and_finds_001s_key_results(tmp_path):  # that beside two busy loops
     """A shortened declarative study (fewer trials per phase, same stages), one seed, end to end."""
-    from studies.runner import run_protocol
+    from studies.run.runner import run_protocol
 
     path = _short_protocol(tmp_path)
     assert load_protocol(path).name == "declarative"
@@ -150,6 +150,6 @@ def test_the_study_runs_headless_and_finds_001s_key_results(tmp_path):  # that b
 @pytest.mark.skipif(not os.environ.get("DYAD_FULL_DECLARATIVE"), reason="~8 min a seed: DYAD_FULL_DECLARATIVE=1")
 @pytest.mark.parametrize("seed", SEEDS)
 def test_the_full_study_finds_001s_key_results(tmp_path, seed):
-    from studies.runner import run_protocol
+    from studies.run.runner import run_protocol
 
     _check(run_protocol("declarative", seed, tmp_path / f"s{seed}", progress=False))

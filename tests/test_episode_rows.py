@@ -1,4 +1,4 @@
-"""A live study's episode rows are the rows a headless run writes (`studies.rows`): the same keys, the
+"""A live study's episode rows are the rows a headless run writes (`studies.run.rows`): the same keys, the
 phase's episode number and its exploration filled, so a live study's report has those columns too.
 
 The live side is a participant who joined through the study link and played every round; the headless
@@ -13,7 +13,7 @@ import zipfile
 
 from study_path_helpers import EXP, PROTOCOLS, join_and_consent, live_of, play_round, studio, wait_for
 
-from studies.runner import run_protocol
+from studies.run.runner import run_protocol
 from studies.storage import open_database
 
 STUDY = "study_path"

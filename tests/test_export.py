@@ -25,16 +25,16 @@ from PIL import Image
 from waiting import wait_for
 
 from server.cli import main
-from server.study_records import StudyPlan, StudyRecords
 from server.study_session import StudyLiveSession
-from studies.clock import FastClock
 from studies.export import FORMATS, export
 from studies.export.frames import decode_image
 from studies.participants.profiles import make_participant
 from studies.protocols.schedule import compile_schedule
 from studies.recording.reader import SessionReader, decode_frame_transforms
-from studies.runner import resolve_protocol, run_protocol, world_config_for
-from studies.seeding import participant_rng
+from studies.run.clock import FastClock
+from studies.run.runner import resolve_protocol, run_protocol, world_config_for
+from studies.run.seeding import participant_rng
+from studies.run.study_records import StudyPlan, StudyRecords
 
 PROTOCOL = Path(__file__).parent / "protocols" / "export_teach.toml"
 SEED = 1

@@ -13,7 +13,7 @@ import pytest
 from studies.protocols.protocol import load_named, load_protocol
 from studies.protocols.schedule import compile_schedule
 from studies.results.gestures import alternates, episodes_to_policy, wilson
-from studies.session import EpisodeResult
+from studies.run.session import EpisodeResult
 
 SEEDS = (0, 1, 2)
 
@@ -89,7 +89,7 @@ def _short_gaze(tmp_path: Path) -> Path:
 def test_the_gaze_study_runs_headless(tmp_path):
     """Shortened: the look around, six REACHGRAB trials (two objects within reach, two beyond), the repair's
     training and test rounds with simulated people answering gazes by dragging objects."""
-    from studies.runner import run_protocol
+    from studies.run.runner import run_protocol
 
     path = _short_gaze(tmp_path)
     assert load_protocol(path).name == "gaze"
@@ -133,7 +133,7 @@ def test_the_gaze_study_runs_headless(tmp_path):
 @pytest.mark.skipif(not os.environ.get("DYAD_FULL_GESTURES"), reason="minutes a seed: DYAD_FULL_GESTURES=1")
 @pytest.mark.parametrize("seed", SEEDS)
 def test_the_full_protocols_show_000s_key_results(tmp_path, seed):
-    from studies.runner import run_protocol
+    from studies.run.runner import run_protocol
 
     gaze = run_protocol("gaze", seed, tmp_path / "gaze", progress=False)
     pointing = run_protocol("pointing", seed, tmp_path / "pointing", progress=False)

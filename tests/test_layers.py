@@ -50,7 +50,7 @@ def test_sim_imports_no_upper_layer():
     assert not {"learning", "studies", "server", "viser", "fastapi"} & _packages(loaded)
 
 
-@pytest.mark.parametrize("module", ["studies.protocols.protocol", "studies.learners"])
+@pytest.mark.parametrize("module", ["studies.protocols.protocol", "studies.run.learners"])
 def test_protocol_and_learner_registry_load_no_simulator(module):
     """The registries protocol validation reads are imported when a file is validated, not with the module."""
     loaded = _modules_after_import(module)

@@ -18,8 +18,8 @@ from learning.gesture_learner import GestureConfig
 from learning.learner_config import config_fields
 from learning.scripted import ScriptedLearner
 from studies.errors import ProtocolError
-from studies.learners import LEARNER_CONFIGS, LEARNERS
 from studies.protocols.protocol import PROTOCOLS_DIR, load_protocol
+from studies.run.learners import LEARNER_CONFIGS, LEARNERS
 
 ROOT = Path(__file__).parents[1]
 DOCS = ROOT / "docs" / "protocols.md"

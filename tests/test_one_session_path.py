@@ -1,7 +1,7 @@
 """One session path (issue 15): the studio's live path is `dyad run`'s plus a clock and a person.
 
 The same protocol (`demo`), seed and simulated participant (P01, its profile and its seeded rng) run
-(a) through `dyad run` (`studies.runner.run_protocol`, one participant) and (b) through a live study
+(a) through `dyad run` (`studies.run.runner.run_protocol`, one participant) and (b) through a live study
 session: a `StudyLiveSession` in its own thread with its viewer up, on a fast clock, the simulated
 person's inputs put into the session's real InputQueue, which the session takes from. Both give the same
 episode rows, the same session row and the same recording: its channels (topics and message counts),
@@ -14,15 +14,15 @@ from __future__ import annotations
 import pytest
 from waiting import wait_for
 
-from server.study_records import StudyPlan, StudyRecords
 from server.study_session import StudyLiveSession
-from studies.clock import FastClock
 from studies.participants.profiles import make_participant
 from studies.protocols.protocol import load_named
 from studies.protocols.schedule import compile_schedule
 from studies.recording.reader import SessionReader
-from studies.runner import run_protocol, world_config_for
-from studies.seeding import participant_rng
+from studies.run.clock import FastClock
+from studies.run.runner import run_protocol, world_config_for
+from studies.run.seeding import participant_rng
+from studies.run.study_records import StudyPlan, StudyRecords
 from studies.storage import open_database
 
 PROTOCOL, SEED = "demo", 0

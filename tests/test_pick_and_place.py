@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 
 from sim.world import World, WorldConfig
-from studies.clock import FastClock
-from studies.learners import make_learner
 from studies.participants.profiles import make_participant
 from studies.protocols.protocol import load_named
 from studies.protocols.schedule import compile_schedule
 from studies.results.pick_and_place import key_results, rewards_to_switch
-from studies.seeding import participant_rng
-from studies.session import Session
-from studies.session_log import LogRates, SessionLog
+from studies.run.clock import FastClock
+from studies.run.learners import make_learner
+from studies.run.seeding import participant_rng
+from studies.run.session import Session
+from studies.run.session_log import LogRates, SessionLog
 
 
 class NullRecorder:

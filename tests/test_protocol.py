@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 from studies.errors import ProtocolError, StudiesError
-from studies.learners import LEARNERS
 from studies.participants.profiles import PROFILES
 from studies.protocols.protocol import (
     PROTOCOLS_DIR,
@@ -26,6 +25,7 @@ from studies.protocols.protocol import (
     protocol_hash,
 )
 from studies.protocols.schedule import compile_schedule
+from studies.run.learners import LEARNERS
 
 DEMO_TEXT = (PROTOCOLS_DIR / "demo.toml").read_text()
 
@@ -261,7 +261,7 @@ def _with_world(world: str) -> str:
 def test_the_world_section_sets_the_worlds_cameras_and_keeps_old_protocols_as_they_were(tmp_path):
     from sim.world import WorldConfig
     from studies.protocols.world_spec import WorldSpec
-    from studies.runner import world_config_for
+    from studies.run.runner import world_config_for
 
     p = load_protocol(_write(tmp_path, _with_world(WORLD)))
     assert p.world == WorldSpec(160, 120, 5.0) and p.to_dict()["world"] == {

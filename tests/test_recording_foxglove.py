@@ -17,17 +17,17 @@ from mcap_protobuf.decoder import DecoderFactory
 
 from sim.inputs import Grab
 from sim.world import World, WorldConfig
-from studies.clock import FastClock
-from studies.learners import make_learner
 from studies.protocols.protocol import load_named
 from studies.protocols.schedule import compile_schedule
 from studies.recording import channels as ch
 from studies.recording.reader import SessionReader
 from studies.recording.writer import SessionRecorder
 from studies.review_index import TimelineIndex
-from studies.runner import run_protocol
-from studies.session import Session
-from studies.session_log import LogRates, SessionLog
+from studies.run.clock import FastClock
+from studies.run.learners import make_learner
+from studies.run.runner import run_protocol
+from studies.run.session import Session
+from studies.run.session_log import LogRates, SessionLog
 
 V1_FIXTURE = Path(__file__).parent / "fixtures" / "recording_v1_katana.mcap"
 

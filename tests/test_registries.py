@@ -12,12 +12,12 @@ import pytest
 from learning.learner import EpisodeInfo, LearnerStep
 from sim.inputs import HumanInput
 from sim.world import World
-from studies.learners import LEARNERS
 from studies.participants.participant import PersonView
 from studies.participants.profiles import PROFILES, make_participant
 from studies.protocols.protocol import Protocol, list_protocols, load_named
 from studies.protocols.schedule import ScheduledEpisode, compile_schedule
-from studies.runner import world_config_for
+from studies.run.learners import LEARNERS
+from studies.run.runner import world_config_for
 
 INPUT_TYPES = typing.get_args(HumanInput)
 POLL_STEPS = 100  # control steps a participant is polled for (1 s at 10 ms)
@@ -33,7 +33,7 @@ def _first_protocol(wanted: str, uses) -> Protocol:
 
 
 def _reset(world: World, protocol: Protocol, episode: ScheduledEpisode):
-    """The world at the start of `episode`, placed as a session places it (studies.session.Session)."""
+    """The world at the start of `episode`, placed as a session places it (studies.run.session.Session)."""
     by_world = dict(episode.params).get("placement_by", "world") == "world"
     placement = {p.object: (p.x, p.y) for p in episode.placements} if by_world else None
     return world.reset(protocol.scenario, np.random.default_rng(0), placement, episode.person_present)

@@ -27,7 +27,7 @@ from studies.report.build import ReportError, build_report
 from studies.report.cognitive_map import bifurcation, read_map
 from studies.report.data import load_study
 from studies.report.stats import wilson_interval
-from studies.runner import run_protocol
+from studies.run.runner import run_protocol
 
 COMMON = {"reward_per_episode", "success_vs_baseline"}
 FIGURES = {

@@ -13,9 +13,9 @@ import pytest
 from studies.errors import StudiesError
 from studies.recording import SessionReader, SessionRecorder
 from studies.recording import channels as ch
-from studies.resimulate import resimulate, resimulate_main
 from studies.review_index import TimelineIndex
-from studies.runner import run_protocol
+from studies.run.resimulate import resimulate, resimulate_main
+from studies.run.runner import run_protocol
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from server.cli import build_parser
 from server.review_cli import build_review_app, find_session, review_main
 from studies.recording import SessionReader
 from studies.recording.salvage import is_finished
-from studies.runner import run_protocol
+from studies.run.runner import run_protocol
 
 TOKEN = "token-of-the-review-cli-test"
 

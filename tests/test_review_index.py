@@ -16,7 +16,7 @@ from server.scene_batches import stack_poses
 from studies.recording import SessionReader, SessionRecorder, salvage
 from studies.recording import channels as ch
 from studies.review_index import TimelineIndex
-from studies.runner import run_protocol
+from studies.run.runner import run_protocol
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +116,7 @@ def _cut_off_recording(folder: Path) -> tuple[Path, float, float]:
     """A session recorded by the real pipeline, copied as it lay on disk mid-session (as a SIGKILL leaves
     it): (the copy, time of the last flush, time of the last message written)."""
     from sim.world import World, WorldConfig
-    from studies.session_log import LogRates, SessionLog
+    from studies.run.session_log import LogRates, SessionLog
 
     world = World(WorldConfig(render_cameras=False))
     live, copy = folder / "live.mcap", folder / "cut.mcap"
@@ -249,7 +249,7 @@ def test_markers_name_hand_overs_grabs_cards_gestures_and_rewards():
 def test_every_scenario_is_rebuilt_from_its_recording_alone(scenario, tmp_path):
     from sim.scenarios import SCENARIOS
     from sim.world import World, WorldConfig
-    from studies.session_log import LogRates, SessionLog
+    from studies.run.session_log import LogRates, SessionLog
 
     world = World(WorldConfig(render_cameras=False))
     path = tmp_path / f"{scenario}.mcap"

@@ -12,8 +12,8 @@ import pytest
 
 from sim.world import World, WorldConfig
 from studies.recording import SessionReader, SessionRecorder
-from studies.runner import run_protocol
-from studies.session_log import LogRates, SessionLog
+from studies.run.runner import run_protocol
+from studies.run.session_log import LogRates, SessionLog
 
 LAYOUT = Path(__file__).resolve().parent.parent / "docs" / "foxglove_layout.json"
 _PATH = re.compile(r'^(?P<topic>/[\w/]+)(\{(?P<key>\w+)=="(?P<value>\w+)"\})?\.(?P<field>[\w.]+)(\[(?P<i>\d+)\])?$')

@@ -13,7 +13,7 @@ from server.app import create_app
 from server.settings import Settings
 from studies.annotations import from_csv, import_csv, to_csv
 from studies.protocols.protocol import list_protocols
-from studies.runner import run_protocol
+from studies.run.runner import run_protocol
 from studies.storage import open_database
 
 TOKEN = "experimenter-token-for-the-review-tests"

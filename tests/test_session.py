@@ -13,10 +13,10 @@ import pytest
 
 from sim.inputs import Grab
 from sim.world import World, WorldConfig
-from studies.checkpoint import Checkpoint
 from studies.recording.reader import SessionReader, proto_fields
 from studies.recording.salvage import is_finished
-from studies.runner import run_protocol
+from studies.run.checkpoint import Checkpoint
+from studies.run.runner import run_protocol
 from studies.storage import open_database
 
 EXPECTED_TOPICS = {
@@ -117,13 +117,13 @@ def test_checkpoint_resumes_the_world_exactly(demo_run, tmp_path):
 
 
 def test_bad_participant_input_is_logged_and_dropped_and_the_session_goes_on(tmp_path):
-    from studies.clock import FastClock
-    from studies.learners import make_learner
     from studies.protocols.protocol import load_named
     from studies.protocols.schedule import compile_schedule
     from studies.recording.writer import SessionRecorder
-    from studies.session import Session
-    from studies.session_log import LogRates, SessionLog
+    from studies.run.clock import FastClock
+    from studies.run.learners import make_learner
+    from studies.run.session import Session
+    from studies.run.session_log import LogRates, SessionLog
 
     class Clumsy:
         code = "P01"
@@ -184,7 +184,7 @@ def test_kill_9_mid_run_is_salvaged_at_the_next_start(tmp_path):
     assert not is_finished(mcap)
     wall_written = mcap.stat().st_mtime
     # the next start salvages it (run just one participant with a tiny protocol in the same folder)
-    from studies.recovery import recover_interrupted
+    from studies.run.recovery import recover_interrupted
 
     db = open_database(f"sqlite:///{out / 'dyad.db'}")
     try:

@@ -6,7 +6,7 @@ import numpy as np
 
 from sim.inputs import Drag, input_to_dict
 from sim.world import World, WorldConfig
-from studies.session_log import LogRates, SessionLog
+from studies.run.session_log import LogRates, SessionLog
 
 
 class Capture:

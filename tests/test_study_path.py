@@ -21,9 +21,9 @@ from study_path_helpers import (
     wait_for,
 )
 
-from studies.checkpoint import Checkpoint
 from studies.protocols.protocol import load_protocol
 from studies.recording.reader import SessionReader
+from studies.run.checkpoint import Checkpoint
 from studies.storage import open_database
 
 STUDY = "study_path"

@@ -15,8 +15,8 @@ import numpy as np
 from browser_support import free_port
 from study_path_helpers import EXP, PROTOCOLS, TOKEN, join_and_consent, play_round, studio, study_status, wait_for
 
-from studies.checkpoint import Checkpoint
 from studies.recording.reader import SessionReader
+from studies.run.checkpoint import Checkpoint
 
 STUDY = "study_path"
 SERVER = textwrap.dedent(

@@ -12,8 +12,8 @@ Format 1 is the same without `[world]`; both load.
     seed = 0                        # integer >= 0; the CLI may override it
     [world]*        camera* = {width, height} [px], image_hz* (0 < Hz <= 100): the robot's camera images
                     (studies/protocols/world_spec.py; format 2 only; a key left out is the world's default)
-    [learner]       kind (studies.learners.LEARNERS), carry_across_participants (bool), config* (the kind's
-                    keys, checked by its parser in studies.learners.LEARNER_CONFIGS; docs/protocols.md)
+    [learner]       kind (studies.run.learners.LEARNERS), carry_across_participants (bool), config* (the kind's
+                    keys, checked by its parser in studies.run.learners.LEARNER_CONFIGS; docs/protocols.md)
     [participants]  kind (PARTICIPANT_KINDS), training, test (int >= 0, sum >= 1), groups* (unique
                     strings), counterbalance* (COUNTERBALANCE, default "none"), counterbalance_phases*
                     (bool, default false), [[participants.profiles]] name (studies.participants.profiles.PROFILES),
@@ -394,7 +394,7 @@ def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Prot
     from learning.learner_config import LearnerConfigError  # the registries, read here: this module stays light
     from sim.robots import ROBOTS
     from sim.scenarios import SCENARIOS
-    from studies.learners import LEARNER_CONFIGS, LEARNERS
+    from studies.run.learners import LEARNER_CONFIGS, LEARNERS
 
     robot = root.string("robot", choices=ROBOTS)
     scenario = root.string("scenario", choices=SCENARIOS)

@@ -9,7 +9,7 @@ there are:
   (weighted), phase order (counterbalance_phases with "random");
 - key `(i, PLACEMENT, p, e)`: the object placements of episode e of protocol phase p for participant i.
 
-(The streams are named in `studies.seeding`, with the other keys of a study.)
+(The streams are named in `studies.run.seeding`, with the other keys of a study.)
 
 Adding a participant at the end leaves every earlier participant's schedule unchanged; adding a training
 participant shifts the indices (and codes) of the test participants after it. Counterbalancing
@@ -29,7 +29,7 @@ import numpy as np
 
 from studies.errors import ProtocolError
 from studies.protocols.protocol import Phase, Placement, Protocol
-from studies.seeding import PLACEMENT, SCHEDULE, rng
+from studies.run.seeding import PLACEMENT, SCHEDULE, rng
 
 SCHEDULE_FORMAT_VERSION = 1
 

@@ -6,7 +6,7 @@
 
 A key left out means the world's default (`sim.world.WorldConfig`: 80 x 60 px at 10 Hz). Only the keys
 that are given go into `Protocol.to_dict()` (and the hash), so a format 1 protocol, which has no
-`[world]`, keeps its hash. `studies.runner.world_config_for(protocol)` turns the section into the
+`[world]`, keeps its hash. `studies.run.runner.world_config_for(protocol)` turns the section into the
 `WorldConfig` that headless runs and live study sessions both build their world from.
 """
 

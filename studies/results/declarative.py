@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from studies.protocols.protocol import Protocol
-from studies.session import EpisodeResult
+from studies.run.session import EpisodeResult
 
 NAMES = {"search_track": "SEARCH-TRACK", "reach": "REACH", "grasp": "GRASP"}
 TARGET = ["SEARCH-TRACK", "REACH", "GRASP"]
@@ -162,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     from pathlib import Path
 
     from studies.plots.declarative import main as plots
-    from studies.seed_runs import run_seeds
+    from studies.run.seed_runs import run_seeds
 
     parser = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])

@@ -14,7 +14,7 @@ from typing import Any
 
 from studies.protocols.protocol import Protocol
 from studies.report.stats import wilson_interval
-from studies.session import EpisodeResult
+from studies.run.session import EpisodeResult
 
 BASELINE = 0.25  # one of four objects picked at random
 GAZE, POINTING = ("ST(human)", "ST(obj)"), ("ST(human)", "RG(obj)")
@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
     from pathlib import Path
 
     from studies.plots.gestures import main as plots
-    from studies.seed_runs import run_seeds
+    from studies.run.seed_runs import run_seeds
 
     parser = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])

@@ -18,7 +18,7 @@ from __future__ import annotations
 from typing import Any
 
 from studies.protocols.protocol import Protocol
-from studies.session import EpisodeResult
+from studies.run.session import EpisodeResult
 
 NEAR = 0.12  # [m] in the table plane: a state's tool position this close to a place counts as there
 
@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     from pathlib import Path
 
     from studies.plots.pick_and_place import main as plots
-    from studies.seed_runs import run_seeds
+    from studies.run.seed_runs import run_seeds
 
     parser = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])

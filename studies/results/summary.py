@@ -7,7 +7,7 @@ from collections import Counter, defaultdict
 from typing import Any
 
 from studies.protocols.protocol import Protocol
-from studies.session import EpisodeResult
+from studies.run.session import EpisodeResult
 
 SUMMARY_VERSION = 1
 

@@ -135,13 +135,13 @@ def resimulate(
     import mujoco
 
     from sim.world import World
-    from studies.clock import FastClock
     from studies.protocols.protocol import LearnerSpec
     from studies.protocols.schedule import compile_schedule
     from studies.recording.writer import SessionRecorder
-    from studies.runner import resolve_protocol, world_config_for
-    from studies.session import Session
-    from studies.session_log import LogRates, SessionLog
+    from studies.run.clock import FastClock
+    from studies.run.runner import resolve_protocol, world_config_for
+    from studies.run.session import Session
+    from studies.run.session_log import LogRates, SessionLog
 
     recording, out = Path(recording), Path(out)
     meta, episodes, inputs, outcomes = _recorded(recording)
@@ -213,9 +213,9 @@ def _learner_for(protocol, seed: int, participants: list, ps, folder: Path, stud
 
     The generator's state is not in a checkpoint: a learner that draws random numbers restarts its draws,
     so a carried-over stochastic learner may diverge; a deterministic one reproduces."""
-    from studies.checkpoint import Checkpoint
-    from studies.learners import make_learner
-    from studies.seeding import learner_rng
+    from studies.run.checkpoint import Checkpoint
+    from studies.run.learners import make_learner
+    from studies.run.seeding import learner_rng
 
     position = next(i for i, p in enumerate(participants) if p.code == ps.code)
     start = next(p for p in reversed(participants[: position + 1]) if p.reset_learner or p is participants[0])

@@ -21,12 +21,12 @@ from learning.learner import EpisodeInfo, EpisodeOutcome, Learner, ReportsEpisod
 from sim.errors import InvalidInputError
 from sim.inputs import Grab, HideCard, Release
 from sim.world import World
-from studies.checkpoint import Checkpoint
-from studies.judges import make_judge
 from studies.participants.participant import Participant, PersonView
 from studies.protocols.schedule import ParticipantSchedule, ScheduledEpisode
-from studies.seeding import episode_rng
-from studies.session_log import SessionLog
+from studies.run.checkpoint import Checkpoint
+from studies.run.judges import make_judge
+from studies.run.seeding import episode_rng
+from studies.run.session_log import SessionLog
 
 
 @dataclass

@@ -1,5 +1,5 @@
 """What a session's recording says about itself (its MCAP metadata), written once for both paths: a
-headless run (`studies.runner`) and a live study session (`server.study_records`)."""
+headless run (`studies.run.runner`) and a live study session (`studies.run.study_records`)."""
 
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 """StudyRecords: where a live study session's data goes: database rows, the MCAP file, checkpoints.
 
-The same wiring as a headless run (`studies.runner`), for one real participant at a time: a study row per
+The same wiring as a headless run (`studies.run.runner`), for one real participant at a time: a study row per
 protocol (its hash) and seed, a participant row per person, a session row per live session (created →
-running ⇄ paused → completed / aborted), an episode row as each episode ends (`studies.rows`), the checkpoint
+running ⇄ paused → completed / aborted), an episode row as each episode ends (`studies.run.rows`), the checkpoint
 `checkpoints/<study>_<participant>_s<session>.npz` rewritten at every episode end (one per session:
 two sessions of one participant may run at once), and the recording
 `recordings/<study>_<participant>_s<session>.mcap`, all under the server's data folder.
@@ -16,7 +16,7 @@ sessions of the same kind, participants' from participants', pilots' from pilots
 
 The database opens on first use (a studio that only runs free-play sessions never creates one). When it
 opens, recordings of this studio that a crash left `running` or `paused` are salvaged and their sessions
-marked `recovered` (`studies.recovery`, as `dyad run` does for its own).
+marked `recovered` (`studies.run.recovery`, as `dyad run` does for its own).
 """
 
 from __future__ import annotations
@@ -27,13 +27,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from studies.checkpoint import Checkpoint
 from studies.protocols.protocol import Protocol
 from studies.protocols.schedule import ParticipantSchedule, participant_code
-from studies.recovery import recover_interrupted
-from studies.rows import episode_row, study_name
-from studies.seeding import learner_rng
-from studies.session import EpisodeResult
+from studies.run.checkpoint import Checkpoint
+from studies.run.recovery import recover_interrupted
+from studies.run.rows import episode_row, study_name
+from studies.run.seeding import learner_rng
+from studies.run.session import EpisodeResult
 from studies.storage_models import PILOT
 
 log = logging.getLogger(__name__)
@@ -167,7 +167,7 @@ class StudyRecords:
         headless run hands its learner on: a participant's from the previous slot's participants (who
         joined through the study link), a pilot's from the previous slot's pilots, never across the two.
         """
-        from studies.learners import make_learner
+        from studies.run.learners import make_learner
 
         ps = plan.schedule
         learner = make_learner(plan.protocol, learner_rng(plan.seed, ps.index))
@@ -222,9 +222,9 @@ class StudyRecords:
 
     @staticmethod
     def metadata(plan: StudyPlan, record: SessionRecord, world, live_id: str) -> dict[str, Any]:
-        """The recording's metadata, as a headless run writes it (`studies.recording_metadata`), and the
+        """The recording's metadata, as a headless run writes it (`studies.recording.metadata`), and the
         live session's name; a pilot's role is `pilot`."""
-        from studies.recording_metadata import recording_metadata
+        from studies.recording.metadata import recording_metadata
 
         return recording_metadata(
             plan.protocol, plan.seed, plan.schedule, study=plan.study_name, session_id=record.session_id,

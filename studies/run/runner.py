@@ -2,7 +2,7 @@
 
 `run_protocol` writes, under the output folder: one MCAP file per session, the SQLite database
 (`dyad.db`), a checkpoint per session (`checkpoints/`), and `summary.json`. At start it salvages what
-an interrupted earlier run left behind (`studies.recovery`): their MCAP files are repaired up to the
+an interrupted earlier run left behind (`studies.run.recovery`): their MCAP files are repaired up to the
 last flush and the sessions marked `recovered`.
 """
 
@@ -19,21 +19,21 @@ import numpy as np
 
 from sim.gl import check_rendering
 from sim.world import World, WorldConfig
-from studies.checkpoint import Checkpoint
-from studies.clock import FastClock
 from studies.errors import StudiesError
-from studies.learners import make_learner
 from studies.participants.profiles import make_participant
 from studies.protocols.protocol import Protocol, list_protocols, load_named, load_protocol
 from studies.protocols.schedule import compile_schedule
+from studies.recording.metadata import recording_metadata
 from studies.recording.writer import SessionRecorder
-from studies.recording_metadata import recording_metadata
-from studies.recovery import recover_interrupted
 from studies.results.summary import build_summary
-from studies.rows import episode_row, study_name
-from studies.seeding import learner_rng, participant_rng
-from studies.session import EpisodeResult, Session
-from studies.session_log import LogRates, SessionLog
+from studies.run.checkpoint import Checkpoint
+from studies.run.clock import FastClock
+from studies.run.learners import make_learner
+from studies.run.recovery import recover_interrupted
+from studies.run.rows import episode_row, study_name
+from studies.run.seeding import learner_rng, participant_rng
+from studies.run.session import EpisodeResult, Session
+from studies.run.session_log import LogRates, SessionLog
 from studies.storage import open_database
 
 

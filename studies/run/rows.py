@@ -1,5 +1,5 @@
-"""What a study writes to its database, written once for both paths: a headless run (`studies.runner`) and
-a live study session (`server.study_records`). A study's name, and an episode's row.
+"""What a study writes to its database, written once for both paths: a headless run (`studies.run.runner`) and
+a live study session (`studies.run.study_records`). A study's name, and an episode's row.
 """
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ from __future__ import annotations
 from typing import Any
 
 from studies.protocols.protocol import Protocol
-from studies.session import EpisodeResult
+from studies.run.session import EpisodeResult
 
 
 def study_name(protocol: Protocol, seed: int, run: int | None = None) -> str:
