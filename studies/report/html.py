@@ -1,12 +1,15 @@
-"""report.html: one self-contained page (figures embedded as data URIs, each also linked as its file)."""
+"""report.html: one self-contained page (figures embedded as data URIs, each also linked as its file), from the
+Jinja2 template report.html beside this module, autoescaped."""
 
 from __future__ import annotations
 
 import base64
-import html
+import functools
 from collections import Counter
 from pathlib import Path
 from typing import Any
+
+import jinja2
 
 from studies.report.data import StudyData
 from studies.report.stats import RANDOM_BASELINE, rate_of
@@ -14,31 +17,33 @@ from studies.report.stats import RANDOM_BASELINE, rate_of
 MIME = {".png": "image/png", ".svg": "image/svg+xml"}
 EPISODE_TABLE = ("participant", "session", "episode", "phase", "phase_episode", "outcome", "success", "reward",
                  "duration_s", "human_inputs", "learner_decisions")  # fmt: skip
-CSS = """body{font-family:system-ui,sans-serif;margin:2em auto;max-width:1100px;color:#222}
-table{border-collapse:collapse;font-size:13px;margin:.5em 0 1.5em}td,th{border:1px solid #ccc;padding:3px 7px}
-th{background:#f3f3f3}td.n{text-align:right}figure{margin:1em 0 2em}img{max-width:100%}
-figcaption{font-size:13px;color:#555}code{font-size:12px}"""
+PHASE_TABLE = ("phase", "episodes", "outcomes", "mean_reward", "success", "success_rate", "wilson_95", "above_chance")
 
 
-def _e(value: Any) -> str:
+def cell(value: Any) -> str:
+    """A table cell's text: blank for None, floats to 4 significant digits (Jinja2 escapes it)."""
     if value is None:
         return ""
     if isinstance(value, float):
         return f"{value:.4g}"
-    return html.escape(str(value))
+    return str(value)
 
 
-def table(rows: list[dict[str, Any]], columns: tuple[str, ...] | list[str], css_id: str) -> str:
-    head = "".join(f"<th>{_e(c)}</th>" for c in columns)
-    body = []
-    for r in rows:
-        cells = "".join(
-            f'<td class="n">{_e(r[c])}</td>' if isinstance(r[c], int | float) and not isinstance(r[c], bool)
-            else f"<td>{_e(r[c])}</td>"
-            for c in columns
-        )  # fmt: skip
-        body.append(f"<tr>{cells}</tr>")
-    return f'<table id="{css_id}"><thead><tr>{head}</tr></thead><tbody>{"".join(body)}</tbody></table>'
+def numeric(value: Any) -> bool:
+    """Right-aligned in a table: ints and floats, not bools."""
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+@functools.cache
+def _template() -> jinja2.Template:
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(Path(__file__).parent),
+        autoescape=True,
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+    )
+    env.filters["cell"], env.tests["numeric"] = cell, numeric
+    return env.get_template("report.html")
 
 
 def phase_rows(episodes: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -63,26 +68,23 @@ def phase_rows(episodes: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def figure_html(path: Path, caption: str, base: Path) -> str:
-    data = base64.b64encode(path.read_bytes()).decode()
+def figure(path: Path, caption: str, base: Path) -> dict[str, str]:
+    """A figure for the page: embedded as a data URI, and linked as its file."""
     rel = path.relative_to(base).as_posix()
-    return (
-        f'<figure id="fig-{path.stem}"><img alt="{_e(caption)}" data-figure="{rel}" '
-        f'src="data:{MIME[path.suffix]};base64,{data}"><figcaption>{_e(caption)} '
-        f'(<a href="{rel}">{rel}</a>)</figcaption></figure>'
-    )
+    data = base64.b64encode(path.read_bytes()).decode()
+    return {"stem": path.stem, "caption": caption, "rel": rel, "mime": MIME[path.suffix], "data": data}
 
 
-def _key_results(summary: dict[str, Any] | None) -> str:
+def key_results(summary: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """summary.json's scalar results, by key (long lists and maps left to the file)."""
     if not summary:
-        return ""
+        return []
     skip = {"phases", "episodes", "boundary_data", "summary_version"}
-    rows = [
+    return [
         {"key": k, "value": v if isinstance(v, int | float | str | bool) or v is None else str(v)}
         for k, v in sorted(summary.items())
         if k not in skip and not (isinstance(v, list | dict) and len(str(v)) > 300)
     ]
-    return "<h2>Key results (summary.json)</h2>" + table(rows, ("key", "value"), "key-results")
 
 
 def render(
@@ -105,27 +107,8 @@ def render(
         {"": "episodes", "value": len(episodes)},
         {"": "source", "value": str(study.source)},
     ]
-    parts = [
-        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
-        f"<title>Report: {_e(s.name)}</title><style>{CSS}</style></head><body>",
-        f"<h1>Study report: {_e(s.name)}</h1>",
-        table(info, ("", "value"), "study"),
-        "<h2>Phases</h2>",
-        table(
-            phase_rows(episodes),
-            ("phase", "episodes", "outcomes", "mean_reward", "success", "success_rate", "wilson_95", "above_chance"),
-            "phases",
-        ),  # fmt: skip
-        f"<p>Chance: {RANDOM_BASELINE} (one object of four, 000 Fig. 7). Every episode, one row each: "
-        '<a href="episodes.csv">episodes.csv</a> (columns in docs/report.md).</p>',
-        _key_results(study.summary),
-        "<h2>Figures</h2>",
-        *(figure_html(path, caption, base) for path, caption in figures),
-        "<h2>Sessions</h2>",
-        table(sessions, session_columns, "sessions"),
-        f"<details><summary><h2 style='display:inline'>Episodes ({len(episodes)})</h2></summary>",
-        table(episodes, EPISODE_TABLE, "episodes"),
-        "</details>",
-        "</body></html>",
-    ]
-    return "\n".join(parts) + "\n"
+    return _template().render(
+        name=s.name, info=info, phases=phase_rows(episodes), phase_columns=PHASE_TABLE, baseline=RANDOM_BASELINE,
+        key_results=key_results(study.summary), figures=[figure(path, caption, base) for path, caption in figures],
+        sessions=sessions, session_columns=session_columns, episodes=episodes, episode_columns=EPISODE_TABLE,
+    )  # fmt: skip
