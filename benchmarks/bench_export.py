@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runnable as `pyt
 
 from sim.geometry import Pose  # noqa: E402
 from studies.recording import SessionRecorder  # noqa: E402
-from studies.storage import open_database  # noqa: E402
+from studies.storage.database import open_database  # noqa: E402
 
 NAMES = ["katana_j1", "katana_j2", "katana_j3", "katana_j4", "katana_j5", "katana_finger_left"]
 EPISODE_S = 60

@@ -28,7 +28,7 @@ from sim.geometry import Pose  # noqa: E402
 from sim.inputs import Drag, Grab, Release, ShowCard, input_to_dict  # noqa: E402
 from studies.recording import SessionReader, SessionRecorder  # noqa: E402
 from studies.recording import channels as ch  # noqa: E402
-from studies.review_index import TimelineIndex  # noqa: E402
+from studies.review.timeline_index import TimelineIndex  # noqa: E402
 
 
 def synthesise(path: Path, seconds: int) -> int:

@@ -17,7 +17,7 @@ from pathlib import Path
 def find_session(path: Path):
     """(database, session id) of the study database that holds this recording, else (None, None)."""
     from studies.errors import StorageError
-    from studies.storage import open_database
+    from studies.storage.database import open_database
 
     for folder in (path.parent, path.parent.parent):
         db_path = folder / "dyad.db"
@@ -113,7 +113,7 @@ def export_main(file: str, page: str, start: float | None, end: float | None, fp
     from server.cli_errors import CliError, report
     from server.review_export import export_html
     from studies.recording.errors import RecordingError
-    from studies.review_index import TimelineIndex
+    from studies.review.timeline_index import TimelineIndex
 
     try:
         if not Path(file).is_file():

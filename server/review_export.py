@@ -17,7 +17,7 @@ import numpy as np
 from server.review_registry import free_port
 from server.review_viewer import describe_recording
 from server.viewer import SceneViewer
-from studies.review_index import TimelineIndex
+from studies.review.timeline_index import TimelineIndex
 
 DEFAULT_FPS = 10.0
 MAX_FRAMES = 20_000  # ~33 min at 10 fps: a bigger page would not load in a browser

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from studies.review_markers import MARKER_KINDS
+from studies.review.markers import MARKER_KINDS
 
 IMAGE_WIDTH = 320  # [px] the camera panel's image is enlarged by a whole factor towards this
 MAX_MARKS = 150  # slider marks drawn (all markers stay reachable through the jump buttons)

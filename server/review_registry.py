@@ -94,7 +94,7 @@ class ReviewRegistry:
         """(view key, a new ReviewViewer of the session); `reviewer` names its annotations by default."""
         from server.review_viewer import ReviewViewer
         from studies.recording.errors import RecordingError
-        from studies.review_index import TimelineIndex
+        from studies.review.timeline_index import TimelineIndex
 
         source = self._resolve(session_id)
         annotations = source.annotations

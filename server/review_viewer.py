@@ -14,7 +14,7 @@ import threading
 import time
 
 from server.viewer import CAMERAS, SceneDescription, SceneViewer
-from studies.review_index import TimelineIndex
+from studies.review.timeline_index import TimelineIndex
 
 FRAME_S = 1 / 20  # the player's tick (the recording's /tf rate) [s]
 STEP_S = 0.05  # one step of the step buttons [s]

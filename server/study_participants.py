@@ -1,7 +1,7 @@
 """StudyParticipants: people who join a study through its link, from consent to the completion code.
 
 The path (docs/studies.md): the link shows the protocol's versioned consent text; accepting it assigns a
-slot (`server.assignment`, every decision logged), makes the participant's rows (participant with the
+slot (`studies.enrollment.assignment`, every decision logged), makes the participant's rows (participant with the
 Prolific ids, the consent record and the enrollment, both written durably) and hands the browser an
 access token (a cookie; only its SHA-256 is stored). Then the instructions, then the live session (a
 paced study session of the participant's slot, `StudyLiveSession`), then the completion page, whose
@@ -29,10 +29,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from server.assignment import SlotUse, choose_slot
 from server.auth import new_participant_token, token_hash
 from server.errors import ServerError, SessionLimitError
 from server.sessions import SessionRegistry
+from studies.enrollment.assignment import SlotUse, choose_slot
 from studies.run.study_records import StudyPlan, StudyRecords
 
 log = logging.getLogger(__name__)

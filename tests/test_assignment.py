@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from study_path_helpers import EXP, PROTOCOLS, consent_fields, join_and_consent, play_round, studio, wait_for
 
-from server.assignment import SlotUse, cell_of, choose_slot
+from studies.enrollment.assignment import SlotUse, cell_of, choose_slot
 from studies.protocols.protocol import load_protocol
 from studies.protocols.schedule import compile_schedule
 

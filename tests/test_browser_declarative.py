@@ -54,7 +54,7 @@ def studio():
 def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(studio):
     from sim.reach import reach_limit
     from studies.recording.reader import SessionReader
-    from studies.storage import open_database
+    from studies.storage.database import open_database
 
     base, app = studio
     reach = reach_limit()  # measured from the world's model [m]

@@ -80,7 +80,7 @@ def _pointed_at(live) -> tuple[str, str] | None:
 def test_the_participant_answers_the_robots_pointing_by_dragging_the_object_into_reach(studio):
     from sim.reach import reach_limit
     from studies.recording.reader import SessionReader
-    from studies.storage import open_database
+    from studies.storage.database import open_database
 
     base, app = studio
     reach = reach_limit()

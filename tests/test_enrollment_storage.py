@@ -6,8 +6,8 @@ import pytest
 from sqlalchemy import text
 
 from studies.errors import StorageError
-from studies.storage import open_database
-from studies.storage_models import SCHEMA_VERSION
+from studies.storage.database import open_database
+from studies.storage.models import SCHEMA_VERSION
 
 
 def test_an_enrollment_is_written_whole_or_not_at_all(tmp_path):

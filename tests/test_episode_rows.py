@@ -14,7 +14,7 @@ import zipfile
 from study_path_helpers import EXP, PROTOCOLS, join_and_consent, live_of, play_round, studio, wait_for
 
 from studies.run.runner import run_protocol
-from studies.storage import open_database
+from studies.storage.database import open_database
 
 STUDY = "study_path"
 

@@ -23,7 +23,7 @@ from studies.run.clock import FastClock
 from studies.run.runner import run_protocol, world_config_for
 from studies.run.seeding import participant_rng
 from studies.run.study_records import StudyPlan, StudyRecords
-from studies.storage import open_database
+from studies.storage.database import open_database
 
 PROTOCOL, SEED = "demo", 0
 SESSION_KEYS = ("status", "seed", "protocol_hash")  # a session row, less its ids, wall times and path

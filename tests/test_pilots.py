@@ -15,7 +15,7 @@ from study_path_helpers import EXP, join_and_consent, live_of, play_round, setti
 
 from server.app import create_app
 from server.cli import main
-from studies.storage import open_database
+from studies.storage.database import open_database
 
 STUDY = "study_path"  # tests/protocols/study_path.toml: three short rounds, the learner carried across slots
 COOKIE = "dyad_study"

@@ -22,7 +22,7 @@ from studies.protocols.schedule import compile_schedule
 from studies.recording import channels as ch
 from studies.recording.reader import SessionReader
 from studies.recording.writer import SessionRecorder
-from studies.review_index import TimelineIndex
+from studies.review.timeline_index import TimelineIndex
 from studies.run.clock import FastClock
 from studies.run.learners import make_learner
 from studies.run.runner import run_protocol

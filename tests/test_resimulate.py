@@ -13,7 +13,7 @@ import pytest
 from studies.errors import StudiesError
 from studies.recording import SessionReader, SessionRecorder
 from studies.recording import channels as ch
-from studies.review_index import TimelineIndex
+from studies.review.timeline_index import TimelineIndex
 from studies.run.resimulate import resimulate, resimulate_main
 from studies.run.runner import run_protocol
 

@@ -15,7 +15,7 @@ from server.review_viewer import ReviewViewer, describe_recording
 from server.scene_batches import stack_poses
 from studies.recording import SessionReader, SessionRecorder, salvage
 from studies.recording import channels as ch
-from studies.review_index import TimelineIndex
+from studies.review.timeline_index import TimelineIndex
 from studies.run.runner import run_protocol
 
 
@@ -209,8 +209,8 @@ def test_a_file_without_message_indexes_is_indexed_by_walking_its_chunks(demo, t
 
 
 def test_markers_name_hand_overs_grabs_cards_gestures_and_rewards():
-    from studies.review_index import Timed
-    from studies.review_markers import markers_of
+    from studies.review.markers import markers_of
+    from studies.review.timeline_index import Timed
 
     events = [
         Timed(0.0, {"event": "episode_start", "phase": "gaze", "trial": 0}),

@@ -11,10 +11,10 @@ from fastapi.testclient import TestClient
 
 from server.app import create_app
 from server.settings import Settings
-from studies.annotations import from_csv, import_csv, to_csv
 from studies.protocols.protocol import list_protocols
+from studies.review.annotations import from_csv, import_csv, to_csv
 from studies.run.runner import run_protocol
-from studies.storage import open_database
+from studies.storage.database import open_database
 
 TOKEN = "experimenter-token-for-the-review-tests"
 EXP = {"Authorization": f"Bearer {TOKEN}"}

@@ -20,7 +20,7 @@ from waiting import wait_for
 from server.app import create_app
 from server.settings import Settings
 from studies.recording.reader import SessionReader, proto_fields
-from studies.storage import open_database
+from studies.storage.database import open_database
 
 TOKEN = "experimenter-token-for-the-study-tests"
 EXP = {"Authorization": f"Bearer {TOKEN}"}

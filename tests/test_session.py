@@ -17,7 +17,7 @@ from studies.recording.reader import SessionReader, proto_fields
 from studies.recording.salvage import is_finished
 from studies.run.checkpoint import Checkpoint
 from studies.run.runner import run_protocol
-from studies.storage import open_database
+from studies.storage.database import open_database
 
 EXPECTED_TOPICS = {
     "/session/metadata",

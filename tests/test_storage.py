@@ -9,8 +9,8 @@ from sqlalchemy import event, func, select, text
 
 from studies.errors import StorageError, StudiesError
 from studies.protocols.protocol import load_named
-from studies.storage import open_database
-from studies.storage_models import SCHEMA_VERSION, ConsentRecord, Episode, StudySession
+from studies.storage.database import open_database
+from studies.storage.models import SCHEMA_VERSION, ConsentRecord, Episode, StudySession
 
 
 @pytest.fixture

@@ -24,7 +24,7 @@ from study_path_helpers import (
 from studies.protocols.protocol import load_protocol
 from studies.recording.reader import SessionReader
 from studies.run.checkpoint import Checkpoint
-from studies.storage import open_database
+from studies.storage.database import open_database
 
 STUDY = "study_path"
 

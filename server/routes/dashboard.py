@@ -25,7 +25,7 @@ from starlette.background import BackgroundTask
 from server.deps import Experimenter
 from server.study_participants import StudyPathError, recording_closed
 from studies.export import FORMATS, ExportError, export
-from studies.storage_models import PILOT, Study
+from studies.storage.models import PILOT, Study
 from web.pages import asset, render
 
 router = APIRouter(tags=["dashboard"])

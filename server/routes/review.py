@@ -89,7 +89,7 @@ async def _close_when_left(reviews, view: str, viewer) -> None:
 @router.get("/api/recordings/{session_id}/annotations.csv", response_class=PlainTextResponse)
 async def annotations_csv(request: Request, session_id: SessionNumber, reviewer: str | None = None):
     """Every reviewer's bookmarks and coded intervals of the session (or one reviewer's), as CSV."""
-    from studies.annotations import to_csv
+    from studies.review.annotations import to_csv
 
     _experimenter(request)
     source = await asyncio.to_thread(_reviews(request).source, session_id)
@@ -133,7 +133,7 @@ async def export(
     """The session (or [start, end] of it) as one self-contained HTML page with a playback bar."""
     from server.errors import InvalidRequestError
     from server.review_export import export_html
-    from studies.review_index import TimelineIndex
+    from studies.review.timeline_index import TimelineIndex
 
     _experimenter(request)
     source = await asyncio.to_thread(_reviews(request).source, session_id)

@@ -14,8 +14,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from studies.export.errors import ExportError
-from studies.storage import open_database
-from studies.storage_models import Episode, Participant, Study, StudySession
+from studies.storage.database import open_database
+from studies.storage.models import Episode, Participant, Study, StudySession
 
 DATABASE = "dyad.db"
 STUDIO_DATA = Path("data")  # where `dyad serve` keeps its data by default: a study is looked up there

@@ -80,7 +80,7 @@ def build_report(
 
 def default_out(source: Path, study: str | int | None = None) -> Path:
     """Where `dyad report` writes without --out: `<source>/reports/<study name>`."""
-    from studies.storage import open_database
+    from studies.storage.database import open_database
 
     db = open_database(f"sqlite:///{database_path(Path(source)).resolve()}")
     try:

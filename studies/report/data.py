@@ -19,8 +19,8 @@ from studies.errors import StudiesError
 from studies.recording import channels as ch
 from studies.recording.errors import RecordingError
 from studies.recording.reader import SessionReader
-from studies.storage import Database, open_database
-from studies.storage_models import PILOT, Episode, Participant, Study, StudySession
+from studies.storage.database import Database, open_database
+from studies.storage.models import PILOT, Episode, Participant, Study, StudySession
 
 
 class ReportError(StudiesError):

@@ -234,7 +234,7 @@ def _learner_for(protocol, seed: int, participants: list, ps, folder: Path, stud
 
 
 def _compare_joints(recording: Path, out: Path, report: ResimReport) -> None:
-    from studies.review_index import TimelineIndex
+    from studies.review.timeline_index import TimelineIndex
 
     with TimelineIndex.open(recording) as a, TimelineIndex.open(out) as b:
         ta, qa = a.joint_states()

@@ -34,7 +34,7 @@ from studies.run.rows import episode_row, study_name
 from studies.run.seeding import learner_rng, participant_rng
 from studies.run.session import EpisodeResult, Session
 from studies.run.session_log import LogRates, SessionLog
-from studies.storage import open_database
+from studies.storage.database import open_database
 
 
 def resolve_protocol(name_or_path: str) -> Protocol:

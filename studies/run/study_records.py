@@ -34,7 +34,7 @@ from studies.run.recovery import recover_interrupted
 from studies.run.rows import episode_row, study_name
 from studies.run.seeding import learner_rng
 from studies.run.session import EpisodeResult
-from studies.storage_models import PILOT
+from studies.storage.models import PILOT
 
 log = logging.getLogger(__name__)
 
@@ -96,7 +96,7 @@ class StudyRecords:
     def db(self):
         with self._lock:
             if self._db is None:
-                from studies.storage import open_database
+                from studies.storage.database import open_database
 
                 self._db = open_database(self.database_url)
                 for r in recover_interrupted(self._db, self.recordings):
@@ -214,7 +214,7 @@ class StudyRecords:
         from sqlalchemy import select
         from sqlalchemy.orm import Session as OrmSession
 
-        from studies.storage_models import Study
+        from studies.storage.models import Study
 
         query = select(Study.id).where(Study.name == plan.study_name, Study.protocol_hash == plan.protocol.hash)
         with OrmSession(self.db.engine) as s:

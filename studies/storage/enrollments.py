@@ -1,6 +1,6 @@
 """The study database's methods for enrollments: participants who joined through a study link.
 
-A mixin of `studies.storage.Database` (which gives it `_session`, `_get` and `_add`), kept apart so
+A mixin of `studies.storage.database.Database` (which gives it `_session`, `_get` and `_add`), kept apart so
 that each file stays one concept: the study path's rows (server/study_participants.py) live here.
 """
 
@@ -12,7 +12,7 @@ from typing import Any
 from sqlalchemy import select
 
 from studies.errors import StorageError
-from studies.storage_models import (
+from studies.storage.models import (
     ENROLLMENT_STATES,
     PARTICIPANT_ROLES,
     Assignment,

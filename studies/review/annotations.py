@@ -32,7 +32,7 @@ class AnnotationRow:
 
     @classmethod
     def of(cls, row) -> AnnotationRow:
-        """From a `studies.storage_models.Annotation`."""
+        """From a `studies.storage.models.Annotation`."""
         return cls(
             row.session_id, row.reviewer, row.kind, row.code, row.start_s, row.end_s, row.note or "", row.created_at
         )

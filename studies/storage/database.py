@@ -20,8 +20,8 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from studies.errors import StorageError
-from studies.storage_enrollments import EnrollmentMethods
-from studies.storage_models import (
+from studies.storage.enrollments import EnrollmentMethods
+from studies.storage.models import (
     ANNOTATION_KINDS,
     PARTICIPANT_ROLES,
     PARTICIPANT_STATUSES,

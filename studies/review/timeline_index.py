@@ -1,6 +1,6 @@
 """TimelineIndex: a finished session recording as seekable arrays, for review at any time t.
 
-Opening scans the file once (`studies.review_chunks`): it keeps the times and locations of poses, joint
+Opening scans the file once (`studies.review.chunks`): it keeps the times and locations of poses, joint
 states and camera images, and decodes the sparse channels (study events, learner decisions, inputs other
 than drags) into lists. A seek then decodes only the messages at t: the latest /tf message at or before
 t over the static bodies' poses (written once, with the scene), the latest image, the latest decision.
@@ -21,9 +21,9 @@ from sim.geometry import GeomSpec, Pose
 from studies.recording import channels as ch
 from studies.recording.frame_tree import compose
 from studies.recording.reader import _transforms, proto_fields
-from studies.review_chunks import ChunkFile
-from studies.review_markers import Marker, markers_of
-from studies.review_scene import decode_scene_update, robot_of
+from studies.review.chunks import ChunkFile
+from studies.review.markers import Marker, markers_of
+from studies.review.scene import decode_scene_update, robot_of
 
 _DRAGS = (b'"kind": "drag"', b'"kind":"drag"')  # as SessionLog writes drags, and as json.dumps would
 

@@ -1,0 +1,1 @@
+"""Review of a recorded session without a World: its timeline index, chunk scan, markers, scene and annotations."""

@@ -1,0 +1,1 @@
+"""The study database: `database.open_database(url)`, its ORM models and its enrollment methods."""
