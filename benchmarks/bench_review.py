@@ -144,8 +144,8 @@ def main() -> None:
         print(f"seek to a random time (poses, image, decision, inputs, reward): {percentiles(times)}; "
               f"p99 = {np.percentile(times, 99) / plain_s:.4f} x the plain read")  # fmt: skip
 
-        from server.review_registry import free_port
-        from server.review_viewer import ReviewViewer
+        from server.review.registry import free_port
+        from server.review.viewer import ReviewViewer
 
         viewer = ReviewViewer(index, port=free_port())
         try:

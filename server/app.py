@@ -2,7 +2,7 @@
 
 Nothing happens at import: the experimenter token, the session registry, its threads and viser servers
 are made in the lifespan (or on demand) and stopped with it. Routes are thin: the sessions API here, the
-viewer page and relay in `server.relay`. Every error leaves as a clear 4xx JSON `{"detail": ...}`;
+viewer page and relay in `server.viewer.relay`. Every error leaves as a clear 4xx JSON `{"detail": ...}`;
 bad input never reaches the physics and never echoes back (a NaN in the echo would make it a 500).
 """
 
@@ -27,15 +27,15 @@ from server.errors import (
     SessionStartError,
     SessionStateError,
 )
-from server.relay import router as viewer_router
+from server.live.registry import SessionNotFoundError, SessionRegistry
 from server.routes import study_path
 from server.routes.dashboard import router as dashboard_router
 from server.routes.front import router as front_router
 from server.routes.review import router as review_router
 from server.routes.sessions import router as api_router
 from server.schemas import API_VERSION, clean_errors
-from server.sessions import SessionNotFoundError, SessionRegistry
 from server.settings import Settings, experimenter_token, get_settings
+from server.viewer.relay import router as viewer_router
 from sim.errors import SimError
 from studies.errors import StorageError, StudiesError
 from studies.run.study_records import StudyRecords
@@ -113,7 +113,7 @@ def create_app(
 def _review_registry(sessions: SessionRegistry, settings: Settings):
     """Reviews of the data folder's recorded sessions (server/routes/review.py), by database session id."""
     from server.errors import InvalidRequestError
-    from server.review_registry import ReviewRegistry, studio_source
+    from server.review.registry import ReviewRegistry, studio_source
 
     def resolve(session_id: int):
         if sessions.records is None:

@@ -77,10 +77,10 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _review(args: argparse.Namespace) -> int:
-    from server.review_cli import review_main
+    from server.review.cli import review_main
 
     if args.export:
-        from server.review_cli import export_main
+        from server.review.cli import export_main
 
         return export_main(args.file, args.export, args.start, args.end, args.fps)
     return review_main(args.file, host=args.host, port=args.port, salvage=args.salvage)

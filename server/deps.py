@@ -8,8 +8,8 @@ from fastapi import Depends, Path, Query, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from server.auth import Authenticator, AuthError, Principal
+from server.live.registry import SessionEntry, SessionRegistry
 from server.schemas import SESSION_ID_PATTERN
-from server.sessions import SessionEntry, SessionRegistry
 
 _bearer = HTTPBearer(auto_error=False, description="the experimenter's token, or a participant's")
 

@@ -31,7 +31,7 @@ from typing import Any
 
 from server.auth import new_participant_token, token_hash
 from server.errors import ServerError, SessionLimitError
-from server.sessions import SessionRegistry
+from server.live.registry import SessionRegistry
 from studies.enrollment.assignment import SlotUse, choose_slot
 from studies.run.study_records import StudyPlan, StudyRecords
 

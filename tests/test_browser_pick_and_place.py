@@ -27,7 +27,7 @@ from browser_support import (
     wait_for,
 )
 
-from server.viewer import CameraView
+from server.viewer.scene_viewer import CameraView
 
 SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshots" / "live_pick_and_place.png"
 VIEWPORT = {"width": 1000, "height": 650}

@@ -25,7 +25,7 @@ from PIL import Image
 from waiting import wait_for
 
 from server.cli import main
-from server.study_session import StudyLiveSession
+from server.live.study_session import StudyLiveSession
 from studies.export import FORMATS, export
 from studies.export.frames import decode_image
 from studies.participants.profiles import make_participant

@@ -13,7 +13,7 @@ import msgspec
 import pytest
 from study_path_helpers import EXP, PROTOCOLS, join_and_consent, live_of, studio, study_status, wait_for
 
-from server.input_queue import InputQueue
+from server.live.input_queue import InputQueue
 from sim.inputs import Drag, Grab, HideCard, Release, ShowCard
 from studies.recording.reader import SessionReader
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import pytest
 from waiting import wait_for
 
-from server.study_session import StudyLiveSession
+from server.live.study_session import StudyLiveSession
 from studies.participants.profiles import make_participant
 from studies.protocols.protocol import load_named
 from studies.protocols.schedule import compile_schedule

@@ -10,7 +10,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from server.cli import build_parser
-from server.review_cli import build_review_app, find_session, review_main
+from server.review.cli import build_review_app, find_session, review_main
 from studies.recording import SessionReader
 from studies.recording.salvage import is_finished
 from studies.run.runner import run_protocol
@@ -96,7 +96,7 @@ def test_a_cut_off_file_is_refused_until_salvaged(run, tmp_path, capsys):
 
 
 def test_export_writes_a_self_contained_page_of_an_interval(run, tmp_path):
-    from server.review_cli import export_main
+    from server.review.cli import export_main
 
     path = sorted(run.glob("*.mcap"))[0]
     page = tmp_path / "share.html"

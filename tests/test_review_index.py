@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from server.review_registry import free_port
-from server.review_viewer import ReviewViewer, describe_recording
-from server.scene_batches import stack_poses
+from server.review.registry import free_port
+from server.review.viewer import ReviewViewer, describe_recording
+from server.viewer.scene_batches import stack_poses
 from studies.recording import SessionReader, SessionRecorder, salvage
 from studies.recording import channels as ch
 from studies.review.timeline_index import TimelineIndex

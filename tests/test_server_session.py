@@ -11,8 +11,8 @@ from waiting import wait_for
 
 from learning.hold_still import HoldStill
 from server.errors import SessionStartError, SessionStateError
-from server.input_queue import InputQueue
-from server.live_session import LiveSession
+from server.live.input_queue import InputQueue
+from server.live.session import LiveSession
 from server.settings import Settings, experimenter_token
 from sim.inputs import Drag, Grab, HideCard, Press, Release, ShowCard
 from sim.world import World, WorldConfig

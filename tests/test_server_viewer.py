@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from server.scene_batches import BatchPoser, batch_geoms, quat_multiply, quat_rotate, stack_poses
-from server.viewer import SceneViewer, describe
+from server.viewer.scene_batches import BatchPoser, batch_geoms, quat_multiply, quat_rotate, stack_poses
+from server.viewer.scene_viewer import SceneViewer, describe
 from sim.inputs import Drag, Grab, Presence, Release, ShowCard
 from sim.scenarios import SCENARIOS
 from sim.world import World, WorldConfig
@@ -162,7 +162,7 @@ def test_a_shift_drag_slides_along_the_table_under_the_pointer(katana_viewer):
 
 
 def test_along_table_refuses_rays_that_never_meet_the_level():
-    from server.drag_plane import along_table
+    from server.viewer.drag_plane import along_table
 
     assert along_table((0, 0, 1), (1, 0, 1.2), 0.5) is None  # pointing up, away from the table
     assert along_table((0, 0, 1), (1, 0, 1.0), 0.5) is None  # level with the eye

@@ -21,8 +21,8 @@ from fastapi import APIRouter, Path, Query, Request
 from fastapi.responses import HTMLResponse, PlainTextResponse
 from starlette.websockets import WebSocket
 
-from server.relay import _PAGE_HEADERS, _POINT_AT_RELAY, deny, origin_allowed, relay, viser_client_html
 from server.schemas import AnnotationIn
+from server.viewer.relay import _PAGE_HEADERS, _POINT_AT_RELAY, deny, origin_allowed, relay, viser_client_html
 
 router = APIRouter(tags=["review"])
 VIEW_GRACE_S = 30.0  # how long a view outlives its page's websocket
@@ -132,7 +132,7 @@ async def export(
 ):
     """The session (or [start, end] of it) as one self-contained HTML page with a playback bar."""
     from server.errors import InvalidRequestError
-    from server.review_export import export_html
+    from server.review.export import export_html
     from studies.review.timeline_index import TimelineIndex
 
     _experimenter(request)

@@ -11,7 +11,7 @@ from pydantic import TypeAdapter, ValidationError
 from server.auth import Authenticator, AuthError, Principal, presented_token
 from server.deps import Caller, Entry, Experimenter, Registry
 from server.errors import QueueFullError, SessionStateError
-from server.relay import deny, origin_allowed
+from server.live.registry import SessionEntry, SessionNotFoundError
 from server.schemas import (
     API_VERSION,
     Health,
@@ -25,7 +25,7 @@ from server.schemas import (
     SessionStatus,
     clean_errors,
 )
-from server.sessions import SessionEntry, SessionNotFoundError
+from server.viewer.relay import deny, origin_allowed
 from sim.errors import InvalidInputError
 from sim.scenarios import SCENARIOS
 

@@ -14,9 +14,9 @@ import io
 
 import numpy as np
 
-from server.review_registry import free_port
-from server.review_viewer import describe_recording
-from server.viewer import SceneViewer
+from server.review.registry import free_port
+from server.review.viewer import describe_recording
+from server.viewer.scene_viewer import SceneViewer
 from studies.review.timeline_index import TimelineIndex
 
 DEFAULT_FPS = 10.0

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from server.drag_plane import along_table
-from server.scene_batches import BatchPoser, GeomBatch, batch_geoms, stack_poses
+from server.viewer.drag_plane import along_table
+from server.viewer.scene_batches import BatchPoser, GeomBatch, batch_geoms, stack_poses
 from sim.geometry import GeomSpec, Pose
 from sim.inputs import Drag, Grab, HideCard, HumanInput, Presence, Press, Release, ShowCard
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from server.errors import InvalidRequestError, SessionStateError
-from server.sessions import SessionNotFoundError
+from server.live.registry import SessionNotFoundError
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,7 @@ class ReviewRegistry:
 
     def open(self, session_id: int, reviewer: str | None = None) -> tuple[str, object]:
         """(view key, a new ReviewViewer of the session); `reviewer` names its annotations by default."""
-        from server.review_viewer import ReviewViewer
+        from server.review.viewer import ReviewViewer
         from studies.recording.errors import RecordingError
         from studies.review.timeline_index import TimelineIndex
 

@@ -1,6 +1,6 @@
 """StudyLiveSession: a live session that runs one participant of a protocol through the studies `Session`.
 
-The session loop is the live session's (`server.live_session`: the paced clock, the participant through
+The session loop is the live session's (`server.live.session`: the paced clock, the participant through
 the one InputQueue, publishing and pausing in `on_tick`); what a study adds is what a headless run builds
 (DESIGN §2: live and headless share the loop; only the clock and the participant source differ): the
 World in the protocol's `[world]`, the protocol's learner, a `SessionLog` over a `SessionRecorder` with
@@ -22,7 +22,7 @@ import logging
 import threading
 from typing import Any
 
-from server.live_session import STATE_WORDS, LiveSession
+from server.live.session import STATE_WORDS, LiveSession
 from studies.run.session_log import SessionLog
 from studies.run.study_records import FINAL, StudyPlan, StudyRecords
 

@@ -12,7 +12,7 @@ set flags; what comes out is `status()` (plain values) and the viewer.
 
 Free play is such a session too: the robot holds still (`learning.hold_still`), no judge, one episode
 that goes on until stopped, nothing recorded (`studies.run.free_play`). A study session
-(`server.study_session`) runs a protocol's participant in the same loop, with its learner, recording and
+(`server.live.study_session`) runs a protocol's participant in the same loop, with its learner, recording and
 database rows. `learner_factory()` gives free play another robot (a test's crashing one).
 """
 
@@ -26,8 +26,8 @@ from typing import Any
 
 from learning.hold_still import HoldStill
 from server.errors import SessionStartError, SessionStateError
-from server.input_queue import InputQueue
-from server.live_pacing import LiveParticipant, PacedClock
+from server.live.input_queue import InputQueue
+from server.live.pacing import LiveParticipant, PacedClock
 from sim.input_rules import InputRules
 from sim.inputs import HumanInput
 from sim.observation import Observation
@@ -235,7 +235,7 @@ class LiveSession:
             self._teardown()
 
     def _setup(self) -> None:
-        from server.viewer import SceneViewer, describe
+        from server.viewer.scene_viewer import SceneViewer, describe
 
         self.world = self._world_factory()
         self.rules = self.world.rules

@@ -42,9 +42,9 @@ def build_review_app(path: Path, token: str, reviewer: str = "reviewer"):
 
     from server.app import _install_error_handlers
     from server.auth import Authenticator
-    from server.review_registry import DbAnnotations, ReviewRegistry, ReviewSource, protocol_codes
+    from server.live.registry import SessionNotFoundError
+    from server.review.registry import DbAnnotations, ReviewRegistry, ReviewSource, protocol_codes
     from server.routes.review import router
-    from server.sessions import SessionNotFoundError
     from server.settings import Settings
     from studies.recording.reader import SessionReader
 
@@ -111,7 +111,7 @@ def review_main(file: str, host: str = "127.0.0.1", port: int = 8010, salvage: b
 def export_main(file: str, page: str, start: float | None, end: float | None, fps: float) -> int:
     """`dyad review FILE --export PAGE.html [--start S --end E --fps F]`: the playback page, no server."""
     from server.cli_errors import CliError, report
-    from server.review_export import export_html
+    from server.review.export import export_html
     from studies.recording.errors import RecordingError
     from studies.review.timeline_index import TimelineIndex
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from server.auth import new_participant_token, token_hash
 from server.errors import InvalidRequestError, ServerError, SessionLimitError
-from server.live_session import LiveSession
+from server.live.session import LiveSession
 from sim.scenarios import get_scenario
 from studies.run.study_records import StudyPlan, StudyRecords
 
@@ -127,7 +127,7 @@ class SessionRegistry:
             session_id = secrets.token_hex(6)
             options = dict(name=session_id, viewer_port=self.viewer_port_start, queue_size=self.queue_size)
             if plan is not None:
-                from server.study_session import StudyLiveSession
+                from server.live.study_session import StudyLiveSession
 
                 live = StudyLiveSession(plan, self._records(), **options).open()
             else:

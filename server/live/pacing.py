@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 
-from server.input_queue import InputQueue
+from server.live.input_queue import InputQueue
 from studies.participants.participant import Participant, RealParticipant
 from studies.run.clock import FastClock, RealTimeClock
 

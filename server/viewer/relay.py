@@ -208,7 +208,7 @@ def viewer(request: Request, session_id: str):
 @router.websocket("/s/{session_id}/ws")
 async def viewer_socket(websocket: WebSocket, session_id: str):
     from server.auth import AuthError
-    from server.sessions import SessionNotFoundError
+    from server.live.registry import SessionNotFoundError
 
     try:
         who, entry = _admit(websocket, session_id)

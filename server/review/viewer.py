@@ -1,8 +1,8 @@
 """ReviewViewer: a recorded session in the live sessions' viser scene, driven by a timeline.
 
-The scene is `server.viewer.SceneViewer`'s, built from the recording alone (geoms decoded from /scene,
+The scene is `server.viewer.scene_viewer.SceneViewer`'s, built from the recording alone (geoms decoded from /scene,
 static bodies from the first /tf, the robot's camera view), with no World. The panels are the review's
-(`server.review_panels`): timeline (play, pause, speed, scrub, step, jump to events), the human inputs,
+(`server.review.panels`): timeline (play, pause, speed, scrub, step, jump to events), the human inputs,
 the robot's camera image, the learner's state, reward and outcomes, annotations. `seek(t)` puts every
 part at time t; a player thread advances t while playing. Callbacks are `async def` and only call
 `seek`/`play`/`pause`, which take the viewer's lock.
@@ -13,7 +13,7 @@ from __future__ import annotations
 import threading
 import time
 
-from server.viewer import CAMERAS, SceneDescription, SceneViewer
+from server.viewer.scene_viewer import CAMERAS, SceneDescription, SceneViewer
 from studies.review.timeline_index import TimelineIndex
 
 FRAME_S = 1 / 20  # the player's tick (the recording's /tf rate) [s]
@@ -47,7 +47,7 @@ class ReviewViewer(SceneViewer):
         annotations=None,
         codes: tuple[str, ...] = (),
     ):
-        """`annotations`: a `server.review_panels.AnnotationSink` (None: the panel says they are off)."""
+        """`annotations`: a `server.review.panels.AnnotationSink` (None: the panel says they are off)."""
         self.index = index
         self.t = index.start
         self.speed = 1.0
@@ -67,7 +67,7 @@ class ReviewViewer(SceneViewer):
         self._player.start()
 
     def _add_gui(self) -> None:
-        from server.review_panels import ReviewPanels
+        from server.review.panels import ReviewPanels
 
         self.panels = ReviewPanels(self)
 
