@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis import ControlBasisError, Monitor
+from learning.control_basis.controllers import ControlBasisError, Monitor
 
 State = tuple[str, ...]
 

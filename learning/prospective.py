@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis import ControlBasisError
+from learning.control_basis.controllers import ControlBasisError
 from learning.q_learning import QLearner
 
 State = tuple[str, ...]

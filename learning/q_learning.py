@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis import ControlBasisError
+from learning.control_basis.controllers import ControlBasisError
 
 State = tuple[str, ...]
 

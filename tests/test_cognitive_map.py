@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from learning.cognitive_map import CognitiveMap, CognitiveMapError, ProprioceptionEncoder
+from learning.cognitive_map.graph import CognitiveMap, CognitiveMapError, ProprioceptionEncoder
 
 N = 8
 DT = 0.01
@@ -264,7 +264,13 @@ def test_the_new_state_prototype_is_the_input_eq2():
 
 
 @pytest.mark.parametrize(
-    "module", ["learning.cognitive_map", "learning.motor_control", "learning.vision", "learning.cognitive_map_learner"]
+    "module",
+    [
+        "learning.cognitive_map.graph",
+        "learning.cognitive_map.motor_control",
+        "learning.cognitive_map.vision",
+        "learning.cognitive_map.learner",
+    ],
 )
 def test_modules_stay_pure(module):
     code = f"import sys, {module}; print('\\n'.join(sys.modules))"

@@ -9,10 +9,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from learning.cognitive_map import KATANA_ARM_RANGES, CognitiveMapError
-from learning.cognitive_map_learner import CognitiveMapLearner
+from learning.cognitive_map.graph import KATANA_ARM_RANGES, CognitiveMapError
+from learning.cognitive_map.learner import CognitiveMapLearner
+from learning.cognitive_map.motor_control import REST_POSE
 from learning.learner import EpisodeInfo
-from learning.motor_control import REST_POSE
 from sim.inputs import HideCard, Press, ShowCard
 
 # -- the learner in a closed loop ------------------------------------------------------------------

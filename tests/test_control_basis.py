@@ -9,7 +9,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from learning.control_basis import (
+from learning.control_basis.arm import HandOrientationController, approach_frame, orientation_error
+from learning.control_basis.controllers import (
     DEXTER_GROUPS,
     Composite,
     ControlBasisError,
@@ -26,9 +27,8 @@ from learning.control_basis import (
     nullspace_projector,
     subject_to,
 )
-from learning.control_basis_arm import HandOrientationController, approach_frame, orientation_error
+from learning.control_basis.schemas import Grasp, Reach, eq2
 from learning.kinematics import RobotKinematics
-from learning.schemas import Grasp, Reach, eq2
 from sim.robots import robot_mjcf
 
 P = Predicate
@@ -192,12 +192,12 @@ def test_eq2_and_grasp_absorbing_states():
 def test_learning_modules_load_no_simulator_viewer_or_web_framework():
     modules = [
         "learning",
-        "learning.control_basis",
-        "learning.schemas",
-        "learning.perception",
+        "learning.control_basis.controllers",
+        "learning.control_basis.schemas",
+        "learning.control_basis.perception",
         "learning.q_learning",
         "learning.hidden_state",
-        "learning.control_basis_learner",
+        "learning.control_basis.learner",
     ]
     code = f"import sys, {', '.join(modules)}; print('\\n'.join(sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -7,12 +7,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from learning.control_basis import DEXTER_GROUPS, ControlBasisError
-from learning.control_basis_learner import ACTIONS, ControlBasisConfig, ControlBasisLearner
+from learning.control_basis.controllers import DEXTER_GROUPS, ControlBasisError
+from learning.control_basis.learner import ACTIONS, ControlBasisConfig, ControlBasisLearner
+from learning.control_basis.perception import PerceptionConfig, PinholeCamera, camera_pose
 from learning.hidden_state import DecisionBoundary
 from learning.kinematics import RobotKinematics
 from learning.learner import EpisodeInfo, EpisodeOutcome, SensorFrame
-from learning.perception import PerceptionConfig, PinholeCamera, camera_pose
 from sim.robots import robot_mjcf
 
 BALL_RADIUS, GREY, ORANGE = 0.0635, 90, (242, 115, 20)
@@ -214,7 +214,7 @@ def test_the_greedy_policy_reads_as_the_action_sequence_and_a_touch_rewards_once
 
 
 def test_the_protocol_config_is_read_strictly():
-    from learning.control_basis_config import config_from_mapping
+    from learning.control_basis.config import config_from_mapping
     from learning.learner_config import LearnerConfigError
 
     c = config_from_mapping({"alpha": 0.2, "perception": {"learn_background": False}})

@@ -149,8 +149,8 @@ def test_the_full_protocols_show_000s_key_results(tmp_path, seed):
 
 
 def test_the_learner_config_is_strict_and_its_state_round_trips():
-    from learning.gesture_config import gesture_config_from_mapping
-    from learning.gesture_learner import GestureLearner
+    from learning.gestures.config import gesture_config_from_mapping
+    from learning.gestures.learner import GestureLearner
     from learning.learner_config import LearnerConfigError
 
     c = gesture_config_from_mapping({"epsilon": 0.2, "boundary": ["obj_x", 1.14, True],

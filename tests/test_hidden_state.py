@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from learning.control_basis import ControlBasisError, Predicate
+from learning.control_basis.controllers import ControlBasisError, Predicate
 from learning.hidden_state import HiddenStateDiscovery, TransitionModel, entropy_bits, fit_boundary
 from learning.q_learning import IntrinsicReward, QLearner
 

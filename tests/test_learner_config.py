@@ -12,9 +12,9 @@ from typing import Any
 
 import pytest
 
-from learning.cognitive_map_learner import CognitiveMapLearner
-from learning.control_basis_learner import ControlBasisConfig
-from learning.gesture_learner import GestureConfig
+from learning.cognitive_map.learner import CognitiveMapLearner
+from learning.control_basis.learner import ControlBasisConfig
+from learning.gestures.learner import GestureConfig
 from learning.learner_config import config_fields
 from learning.scripted import ScriptedLearner
 from studies.errors import ProtocolError

@@ -5,7 +5,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from learning.motor_control import GRIPPER_CLOSED, GRIPPER_OPEN, REST_POSE, MotorControl, MotorControlError
+from learning.cognitive_map.motor_control import (
+    GRIPPER_CLOSED,
+    GRIPPER_OPEN,
+    REST_POSE,
+    MotorControl,
+    MotorControlError,
+)
 
 DT = 0.01
 START = np.array([0.3, 1.2, -1.0, -1.0, 0.2])

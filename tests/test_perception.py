@@ -7,8 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from learning.kinematics import RobotKinematics
-from learning.perception import (
+from learning.control_basis.perception import (
     FEATURE_NAMES,
     BackgroundModel,
     Perception,
@@ -20,6 +19,7 @@ from learning.perception import (
     label_components,
     triangulate,
 )
+from learning.kinematics import RobotKinematics
 from sim.robots import robot_mjcf
 
 ORANGE = (242, 115, 20)
@@ -188,7 +188,7 @@ def test_tactile_events_have_hysteresis_and_new_regions_count_once():
 
 
 def test_downsampling_averages_blocks_and_keeps_a_small_image():
-    from learning.perception import downsample
+    from learning.control_basis.perception import downsample
 
     img = np.arange(4 * 6 * 3, dtype=np.uint8).reshape(4, 6, 3)
     small, k = downsample(img, 3)
@@ -198,7 +198,7 @@ def test_downsampling_averages_blocks_and_keeps_a_small_image():
 
 
 def test_rays_that_miss_each_other_are_no_triangulation(kin):
-    from learning.perception import Segment
+    from learning.control_basis.perception import Segment
 
     perception = Perception(kin)
     cam = PinholeCamera(160, 120)

@@ -4,7 +4,7 @@ the sub-MDP's search for g: 0 -> 1 and the merge of its policy into the program.
 import numpy as np
 import pytest
 
-from learning.control_basis import ControlBasisError
+from learning.control_basis.controllers import ControlBasisError
 from learning.prospective import (
     MergedProgram,
     Program,

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from learning.control_basis import ControlBasisError
+from learning.control_basis.controllers import ControlBasisError
 from learning.q_learning import IntrinsicReward, QLearner
 
 ACTIONS = ("search_track", "reach", "grasp", "stop")

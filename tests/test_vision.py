@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from learning.vision import (
+from learning.cognitive_map.vision import (
     REWARD_WHITE_FRACTION,
     VisionError,
     colour_category,

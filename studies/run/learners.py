@@ -21,7 +21,7 @@ def _scripted(protocol: Protocol, rng: np.random.Generator) -> Learner:
 
 
 def _cognitive_map(protocol: Protocol, rng: np.random.Generator) -> Learner:
-    from learning.cognitive_map_learner import CognitiveMapLearner
+    from learning.cognitive_map.learner import CognitiveMapLearner
 
     return CognitiveMapLearner(**_cognitive_map_config(protocol.learner.config), rng=rng)
 
@@ -31,7 +31,7 @@ def _control_basis(protocol: Protocol, rng: np.random.Generator) -> Learner:
     import tempfile
     from pathlib import Path
 
-    from learning.control_basis_learner import ControlBasisLearner
+    from learning.control_basis.learner import ControlBasisLearner
     from learning.kinematics import RobotKinematics
     from sim.robots import robot_mjcf
 
@@ -44,7 +44,7 @@ def _control_basis(protocol: Protocol, rng: np.random.Generator) -> Learner:
 
 def _prospective(protocol: Protocol, rng: np.random.Generator) -> Learner:
     """Seed 000's learner: REACHGRAB repaired by prospective learning (gaze, pointing)."""
-    from learning.gesture_learner import GestureLearner
+    from learning.gestures.learner import GestureLearner
 
     kinematics = _control_basis_kinematics(protocol)
     return GestureLearner(kinematics, rng, _prospective_config(protocol.learner.config))
@@ -73,19 +73,19 @@ def _scripted_config(table: Mapping[str, Any]) -> Any:
 
 
 def _cognitive_map_config(table: Mapping[str, Any]) -> Any:
-    from learning.cognitive_map_learner import cognitive_map_config_from_mapping
+    from learning.cognitive_map.learner import cognitive_map_config_from_mapping
 
     return cognitive_map_config_from_mapping(table)
 
 
 def _control_basis_config(table: Mapping[str, Any]) -> Any:
-    from learning.control_basis_config import config_from_mapping
+    from learning.control_basis.config import config_from_mapping
 
     return config_from_mapping(table)
 
 
 def _prospective_config(table: Mapping[str, Any]) -> Any:
-    from learning.gesture_config import gesture_config_from_mapping
+    from learning.gestures.config import gesture_config_from_mapping
 
     return gesture_config_from_mapping(table)
 

@@ -7,10 +7,11 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from learning.control_basis_background import LookAroundConfig
-from learning.control_basis_config import LOOK_AROUND_CHECKS, PERCEPTION_CHECKS
-from learning.gesture_learner import GestureConfig
-from learning.gesture_perception import FEATURES, GesturePerceptionConfig
+from learning.control_basis.background import LookAroundConfig
+from learning.control_basis.config import LOOK_AROUND_CHECKS, PERCEPTION_CHECKS
+from learning.control_basis.perception import PerceptionConfig
+from learning.gestures.learner import GestureConfig
+from learning.gestures.perception import FEATURES, GesturePerceptionConfig
 from learning.learner_config import (
     AT_LEAST_ONE,
     NON_NEGATIVE,
@@ -21,7 +22,6 @@ from learning.learner_config import (
     Check,
     parse_config,
 )
-from learning.perception import PerceptionConfig
 
 CHECKS: dict[type, dict[str, Check]] = {
     GestureConfig: {

@@ -19,9 +19,15 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis import JointPositionController, Monitor, Predicate, QuiescenceDetector, StepContext
+from learning.control_basis.controllers import (
+    JointPositionController,
+    Monitor,
+    Predicate,
+    QuiescenceDetector,
+    StepContext,
+)
+from learning.control_basis.schemas import Action, Grasp, Reach, SearchTrack
 from learning.prospective import ContextBoundary
-from learning.schemas import Action, Grasp, Reach, SearchTrack
 
 P = Predicate
 HUMAN_GRID = {"pans": (-0.4, 0.0, 0.4), "tilts": (0.15, 0.35)}

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis import DEXTER_GROUPS, Controller, QuiescenceDetector
+from learning.control_basis.controllers import DEXTER_GROUPS, Controller, QuiescenceDetector
 
 UP = np.array([0.0, 0.0, 1.0])
 

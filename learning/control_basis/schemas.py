@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis import (
+from learning.control_basis.arm import HandOrientationController, approach_frame
+from learning.control_basis.controllers import (
     Composite,
     ForceController,
     ImageTrackController,
@@ -26,7 +27,6 @@ from learning.control_basis import (
     ReachController,
     StepContext,
 )
-from learning.control_basis_arm import HandOrientationController, approach_frame
 
 P = Predicate
 Velocities = dict[str, np.ndarray]

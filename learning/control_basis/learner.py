@@ -23,13 +23,20 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis import ABSORBING, DEXTER_GROUPS, ControlBasisError, StepContext, integrate, joint_limits
-from learning.control_basis_background import LookAround, LookAroundConfig
+from learning.control_basis.background import LookAround, LookAroundConfig
+from learning.control_basis.controllers import (
+    ABSORBING,
+    DEXTER_GROUPS,
+    ControlBasisError,
+    StepContext,
+    integrate,
+    joint_limits,
+)
+from learning.control_basis.perception import FEATURE_NAMES, Perception, PerceptionConfig
+from learning.control_basis.schemas import Grasp, Reach, SearchTrack, object_side
 from learning.hidden_state import DecisionBoundary, HiddenStateDiscovery
 from learning.learner import EpisodeInfo, EpisodeOutcome, LearnerStep, SensorFrame
-from learning.perception import FEATURE_NAMES, Perception, PerceptionConfig
 from learning.q_learning import IntrinsicReward, QLearner
-from learning.schemas import Grasp, Reach, SearchTrack, object_side
 
 STATE_VERSION = 2
 ACTIONS = ("search_track", "reach", "grasp", "stop")

@@ -26,10 +26,17 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis import DEXTER_GROUPS, ControlBasisError, Predicate, StepContext, integrate, joint_limits
-from learning.control_basis_background import LookAround, LookAroundConfig
-from learning.gesture_actions import HUMAN_GRID, OBJECT_GRID, FeatureSearchTrack, ReachGrab, object_monitor
-from learning.gesture_perception import FEATURES, GesturePerception, GesturePerceptionConfig
+from learning.control_basis.background import LookAround, LookAroundConfig
+from learning.control_basis.controllers import (
+    DEXTER_GROUPS,
+    ControlBasisError,
+    Predicate,
+    StepContext,
+    integrate,
+    joint_limits,
+)
+from learning.gestures.actions import HUMAN_GRID, OBJECT_GRID, FeatureSearchTrack, ReachGrab, object_monitor
+from learning.gestures.perception import FEATURES, GesturePerception, GesturePerceptionConfig
 from learning.learner import EpisodeInfo, EpisodeOutcome, LearnerStep
 from learning.prospective import ContextBoundary, Program, Reparameterisation, SubMDP, backtrack, find_context
 

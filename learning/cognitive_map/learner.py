@@ -25,11 +25,17 @@ from typing import Any
 
 import numpy as np
 
-from learning.cognitive_map import GOALS, CognitiveMap, CognitiveMapError, ProprioceptionEncoder
+from learning.cognitive_map.graph import GOALS, CognitiveMap, CognitiveMapError, ProprioceptionEncoder
+from learning.cognitive_map.motor_control import REST_POSE, MotorControl
+from learning.cognitive_map.vision import (
+    COLOUR_FRACTION,
+    DEFAULT_REGION,
+    REWARD_WHITE_FRACTION,
+    colour_category,
+    white_fraction,
+)
 from learning.learner import EpisodeInfo, EpisodeOutcome, LearnerStep, SensorFrame
 from learning.learner_config import EACH_UNIT, NON_NEGATIVE, NOT_EMPTY, POSITIVE, UNIT, Check, parse_config
-from learning.motor_control import REST_POSE, MotorControl
-from learning.vision import COLOUR_FRACTION, DEFAULT_REGION, REWARD_WHITE_FRACTION, colour_category, white_fraction
 
 LEARNER_STATE_VERSION = 1
 MAX_DT = 0.1  # [s]: a longer gap between frames is integrated as one control step

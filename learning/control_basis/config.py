@@ -7,8 +7,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from learning.control_basis_background import LookAroundConfig
-from learning.control_basis_learner import ControlBasisConfig
+from learning.control_basis.background import LookAroundConfig
+from learning.control_basis.learner import ControlBasisConfig
+from learning.control_basis.perception import PerceptionConfig
 from learning.learner_config import (
     AT_LEAST_ONE,
     EACH_UNIT,
@@ -20,7 +21,6 @@ from learning.learner_config import (
     Check,
     parse_config,
 )
-from learning.perception import PerceptionConfig
 from learning.q_learning import IntrinsicReward
 
 PERCEPTION_CHECKS: dict[str, Check] = {

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis_body import body_mask, self_points
-from learning.control_basis_images import (
+from learning.control_basis.body import body_mask, self_points
+from learning.control_basis.images import (
     CAMERA_IN_BODY,
     BackgroundModel,
     PinholeCamera,

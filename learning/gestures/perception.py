@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis_images import PinholeCamera, camera_pose, downsample, find_segments, triangulate_consistent
-from learning.perception import Perception, PerceptionConfig
+from learning.control_basis.images import PinholeCamera, camera_pose, downsample, find_segments, triangulate_consistent
+from learning.control_basis.perception import Perception, PerceptionConfig
 
 # rgb / (r + g + b) of the dexter_gestures objects as the cameras see them under the scene's white light
 OBJECT_CHROMATICITY = {
