@@ -43,6 +43,25 @@ TIPS = tuple(f"{side}_hand_f{i}_tip" for side in ("left", "right") for i in (1, 
 pytestmark = BROWSER_MARKS
 
 
+def at_rest(live, still_m: float = 0.002, over_s: float = 0.2):
+    """A condition for wait_for: the ball moved less than `still_m` [m] over the last `over_s` seconds of
+    the robot's time (judged from the world's published state, whatever the machine's speed)."""
+    last = {}
+
+    def still() -> bool:
+        t, ball = live.status()["sim_time"], np.array(live.body_positions()["ball"])
+        if not last:
+            last.update(t=t, ball=ball)
+            return False
+        if t - last["t"] < over_s:
+            return False
+        moved = float(np.linalg.norm(ball - last["ball"]))
+        last.update(t=t, ball=ball)
+        return moved < still_m
+
+    return still
+
+
 @pytest.fixture(scope="module")
 def studio():
     with serve_studio(
@@ -93,6 +112,10 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
             drag(page, (ox + x0, oy + y0), [(ox + x1, oy + y1)], steps=8, pause=0.05, until=within)
             wait_for(lambda: live.status()["holding"] == "ball", what="the grab to reach the world")
             wait_for(within, what=f"the ball to come within reach (at {live.body_positions()['ball']})")
+            # They set it down: the hand holds still until the ball has stopped in it, then lets go. (Let go
+            # while it still follows the pointer, the ball rolls on with the hand's speed: on a slow machine a
+            # mouse move is a jump of centimetres, and MuJoCo's ball has no rolling resistance.)
+            wait_for(at_rest(live), what="the ball to come to rest in the person's hand")
             page.mouse.up()
             wait_for(lambda: live.status()["holding"] is None, what="the release")
             brought = np.array(live.body_positions()["ball"])
