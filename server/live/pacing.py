@@ -1,10 +1,11 @@
 """The live side of a study session's loop: the participant source and the clock (DESIGN §2: the only
 parts a live session does not share with a headless run).
 
-`LiveParticipant` is a `RealParticipant` fed by the live session's InputQueue (what the viewer and the
-API submit), one event per control step as in free play (a simulated person's too, given as its `feed`: the
-conformance test's). `PacedClock` is the `RealTimeClock` (or a given clock), counting
-the control steps and viewer frames that ran behind real time (the live benchmark reads these).
+`LiveParticipant` is the person in the browser: their inputs come from the live session's InputQueue (what
+the viewer and the API submit: the one queue between them and the session), one event per control step (a
+simulated person's too, given as its `feed`: the conformance test's). `PacedClock` is the `RealTimeClock`
+(or a given clock), counting the control steps and viewer frames that ran behind real time (the live
+benchmark reads these).
 """
 
 from __future__ import annotations
@@ -12,19 +13,19 @@ from __future__ import annotations
 import time
 
 from server.live.input_queue import InputQueue
-from studies.participants.participant import Participant, RealParticipant
+from studies.participants.participant import Participant
 from studies.run.clock import FastClock, RealTimeClock
 
 LATE_TICK = 0.005  # [s] behind real time: a late step (the Session's own threshold)
 LATE_FRAME = 0.5 / 30.0  # [s] behind real time: a late frame (half a frame period)
 
 
-class LiveParticipant(RealParticipant):
-    """A person in a browser: their inputs come from the session's InputQueue, one event per control step
-    (a run of drags counts as its last), as in a free-play session; `submit` still works as well."""
+class LiveParticipant:
+    """A person in a browser (a Participant): their inputs come from the session's InputQueue, one event per
+    control step (a run of drags counts as its last)."""
 
     def __init__(self, code: str, inputs: InputQueue, before_episode=None, feed: Participant | None = None):
-        super().__init__(code)
+        self.code = code
         self._inputs = inputs
         self._before_episode = before_episode
         self._feed = feed
@@ -40,7 +41,7 @@ class LiveParticipant(RealParticipant):
         if self._feed is not None:  # a simulated person at the table: their inputs go through the queue too
             for event in self._feed.poll(view):
                 self._inputs.put(event)
-        events = self._inputs.take() + super().poll(view)
+        events = self._inputs.take()
         self.taken += len(events)
         return events
 

@@ -8,8 +8,6 @@ the robot's sensor readings.
 
 from __future__ import annotations
 
-import queue
-import threading
 from typing import Protocol
 
 import numpy as np
@@ -63,37 +61,3 @@ class Participant(Protocol):
         ...
 
     def end_episode(self, outcome: str) -> None: ...
-
-
-class RealParticipant:
-    """A person in a browser: the server puts their inputs here from any thread; the session drains them."""
-
-    def __init__(self, code: str, max_pending: int = 1000):
-        self.code = code
-        self._queue: queue.Queue[HumanInput] = queue.Queue(maxsize=max_pending)
-        self._lock = threading.Lock()
-        self.dropped = 0
-
-    def submit(self, event: HumanInput) -> bool:
-        """Queue an input; False (and counted) when the queue is full, so a flood cannot stall the loop."""
-        try:
-            self._queue.put_nowait(event)
-            return True
-        except queue.Full:
-            with self._lock:
-                self.dropped += 1
-            return False
-
-    def begin_episode(self, episode: ScheduledEpisode, view: PersonView) -> None:
-        pass
-
-    def poll(self, view: PersonView) -> list[HumanInput]:
-        events = []
-        while True:
-            try:
-                events.append(self._queue.get_nowait())
-            except queue.Empty:
-                return events
-
-    def end_episode(self, outcome: str) -> None:
-        pass
