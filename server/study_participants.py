@@ -1,4 +1,5 @@
-"""StudyParticipants: people who join a study through its link, from consent to the completion code.
+"""StudyParticipants: people who join a study through its link, from consent to the completion code: the
+transport side (tokens, their live sessions); the study's decisions are studies.enrollment.lifecycle's.
 
 The path (docs/studies.md): the link shows the protocol's versioned consent text; accepting it assigns a
 slot (`studies.enrollment.assignment`, every decision logged), makes the participant's rows (participant with the
@@ -21,23 +22,18 @@ from __future__ import annotations
 import dataclasses
 import datetime as dt
 import logging
-import os
-import secrets
-import shutil
 import threading
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from server.auth import new_participant_token, token_hash
 from server.errors import ServerError, SessionLimitError
 from server.live.registry import SessionRegistry
-from studies.enrollment.assignment import SlotUse, choose_slot
+from studies.enrollment import lifecycle
 from studies.run.study_records import StudyPlan, StudyRecords
 
 log = logging.getLogger(__name__)
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 SEEN_EVERY = 5.0  # [s] between writes of an enrollment's last_seen_at
 
 
@@ -58,32 +54,6 @@ class StudyInfo:
 
 def utc_now() -> dt.datetime:
     return dt.datetime.now(dt.UTC)
-
-
-def recording_closed(path: str | Path | None) -> bool:
-    """The MCAP file exists and ends with the magic its writer puts there when it closes it."""
-    if not path or not Path(path).is_file():
-        return False
-    with open(path, "rb") as f:
-        f.seek(0, 2)
-        if f.tell() < 2 * len(MCAP_MAGIC):
-            return False
-        f.seek(-len(MCAP_MAGIC), 2)
-        return f.read() == MCAP_MAGIC
-
-
-def fsync_file(path: str | Path) -> None:
-    """Push a closed file (and its directory entry) to the disk before anyone is told it is saved."""
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-    fd = os.open(Path(path).parent, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class StudyParticipants:
@@ -137,16 +107,13 @@ class StudyParticipants:
 
     def _decide(self, info: StudyInfo, study_id: int):
         """Settle who finished, then choose; a reclaimed hold's live session (nobody watching it) is stopped."""
-        db = self.records.db
-        rows = [self._settle(e) if e.state == "running" else e for e in db.enrollments_of(study_id)]
-        uses = [SlotUse(e.id, e.slot, e.state, e.last_seen_at, self._present(e.id)) for e in rows]
         sequential = info.plan.protocol.learner.carry_across_participants
-        decision = choose_slot(info.schedules, uses, self.clock(), self.settings.slot_timeout_s, sequential)
-        for e in rows:
-            if e.id in decision.reclaimed:
-                db.update_enrollment(e.id, state="abandoned")
-                db.log_assignment(study_id, {"kind": "reclaim", "slot": e.slot, "enrollment": e.id}, e.participant_id)
-                self._stop_live(e.id)
+        decision = lifecycle.choose(
+            self.records.db, study_id, info.schedules, self.clock(), self.settings.slot_timeout_s, sequential,
+            self._present, self._settle,
+        )  # fmt: skip
+        for enrollment_id in decision.reclaimed:
+            self._stop_live(enrollment_id)
         return decision
 
     def _present(self, enrollment_id: int) -> bool:
@@ -156,21 +123,10 @@ class StudyParticipants:
 
     def _settle(self, e):
         """Issue the completion code once the latest session is completed and its recording closed."""
-        row = self._latest_session(e, "completed")
-        if row is None or not recording_closed(row.mcap_path):
-            return e
-        db = self.records.db
         with self._lock:  # two polls at once must not issue two codes
-            e = db.get_enrollment(e.id)
-            if e.state == "completed":
-                return e
-            fsync_file(row.mcap_path)  # the rows are committed (synchronous=FULL below); the recording too
-            code = secrets.token_hex(4).upper()
-            e = db.update_enrollment(
-                e.id, durable=True, state="completed", completion_code=code, completed_at=self.clock()
-            )
-            db.set_participant_status(e.participant_id, "completed")
-            self._stop_live(e.id)
+            e, issued = lifecycle.settle(self.records.db, e, self.clock())
+            if issued:
+                self._stop_live(e.id)
         return e
 
     # -- who is asking ------------------------------------------------------------------------------------
@@ -209,14 +165,14 @@ class StudyParticipants:
             if self._alive(e.id):
                 sid, token = self._live[e.id]
                 return f"/s/{sid}?token={token}"
-            if e.state == "completed" or self._latest_session(e, "completed") is not None:
+            if e.state == "completed" or lifecycle.latest_session(self.records.db, e, "completed") is not None:
                 raise StudyPathError(409, "your session is complete: see the completion page")
             code = self.records.db.get_participant(e.participant_id).code  # P01, or P01.2 on a reclaimed slot
             slot = dataclasses.replace(info.schedules[e.slot], code=code)  # so the logs name them as the rows do
             pages = f"/study/{info.name}"  # server/routes/study_path.py
             options: dict[str, Any] = {"participant_id": e.participant_id, "schedule": slot}
             options.update(finish_url=f"{pages}/complete", leave_url=f"{pages}/instructions")
-            options.update(self._start_point(info, e))
+            options.update(lifecycle.start_point(self.records, info.plan.study_name, e))
             try:
                 entry, token = self.registry.create(
                     protocol=info.name, participant=e.slot, paced=True, plan_options=options
@@ -228,31 +184,6 @@ class StudyParticipants:
             if e.state != "running":
                 self.records.db.update_enrollment(e.id, state="running")
             return f"/s/{entry.id}?token={token}"
-
-    def _start_point(self, info: StudyInfo, e) -> dict[str, Any]:
-        """Resume from this participant's last checkpoint; else start their slot (`StudyRecords.make_learner`
-        carries the learner over from the previous slot's participants where the protocol says so)."""
-        db, name = self.records.db, info.plan.study_name
-        person = db.get_participant(e.participant_id)
-        for row in sorted(self._sessions_of(e), key=lambda r: r.id, reverse=True):
-            path = self.records.checkpoint_path(name, person.code, row.id)
-            if not path.exists():
-                continue
-            from studies.run.checkpoint import Checkpoint
-
-            cursor = Checkpoint.load(path).cursor
-            episodes = db.episodes_of(row.id)
-            if episodes and episodes[-1].outcome == "stopped" and episodes[-1].index == cursor - 1:
-                cursor -= 1  # the episode a stop cut short runs again
-            return {"start_from": path, "resume_at": cursor}
-        return {}
-
-    def _sessions_of(self, e) -> list:
-        return [r for r in self.records.db.list_sessions(e.study_id) if r.participant_id == e.participant_id]
-
-    def _latest_session(self, e, status: str):
-        rows = [r for r in self._sessions_of(e) if r.status == status]
-        return rows[-1] if rows else None
 
     # -- completion ---------------------------------------------------------------------------------------
     def progress(self, e) -> dict[str, Any]:
@@ -271,8 +202,7 @@ class StudyParticipants:
 
     # -- withdrawal ---------------------------------------------------------------------------------------
     def withdraw(self, study_name: str, participant_id: int) -> dict[str, int]:
-        """Delete every row and file of the participant; their live sessions are stopped first."""
-        db = self.records.db
+        """Delete every row and file of the participant (lifecycle.erase); their live sessions are stopped first."""
         with self._lock:
             for enrollment_id in [k for k, v in self._live.items() if self._owner(v[0]) == participant_id]:
                 self._live.pop(enrollment_id, None)
@@ -280,24 +210,10 @@ class StudyParticipants:
                 if self._owner(entry.id) == participant_id:
                     entry.live.stop()
                     self.registry.forget(entry.id)
-            person = db.get_participant(participant_id)
-            sessions = [r for r in db.list_sessions(person.study_id) if r.participant_id == participant_id]
-            files = [self.records.checkpoint_path(study_name, person.code, r.id) for r in sessions]
-            files += [f.with_suffix(".tmp") for f in files]
-            files += [Path(p) for p in db.delete_participant(person.id)]
-            files += [Path(r.mcap_path) for r in sessions if r.mcap_path]
-            removed = 0
-            for f in dict.fromkeys(files):
-                if f.exists():
-                    f.unlink()
-                    removed += 1
-            reports = self.records.data_dir / "reports"
-            for report in (reports / f"study{person.study_id}", reports / f"study{person.study_id}-with-pilots"):
-                if report.is_dir():  # a built report has their episodes in it: it goes too (it can be rebuilt)
-                    shutil.rmtree(report)
-        log.info("participant %s of %s withdrawn: %d sessions, %d files deleted", person.code, study_name,
-                 len(sessions), removed)  # fmt: skip
-        return {"sessions": len(sessions), "files": removed}
+            erased = lifecycle.erase(self.records, study_name, participant_id)
+        log.info("participant %s of %s withdrawn: %d sessions, %d files deleted", erased.code, study_name,
+                 erased.sessions, erased.files)  # fmt: skip
+        return {"sessions": erased.sessions, "files": erased.files}
 
     def _owner(self, live_id: str) -> int | None:
         """The database participant of a live study session (None for free play or an unknown id)."""

@@ -23,7 +23,8 @@ from sqlalchemy.orm import Session as OrmSession
 from starlette.background import BackgroundTask
 
 from server.deps import Experimenter
-from server.study_participants import StudyPathError, recording_closed
+from server.study_participants import StudyPathError
+from studies.enrollment.lifecycle import recording_closed
 from studies.export import FORMATS, ExportError, export
 from studies.storage.models import PILOT, Study
 from web.pages import asset, render
