@@ -1,7 +1,7 @@
 """A learner's config from a protocol's `[learner.config]` table, strictly: keys are checked against a config
 dataclass (or a constructor's keyword arguments), values against the declared type and range of each. One
 parser, used when a protocol file is loaded (studies.protocols.protocol) and when its learner is made
-(studies.learners), so a wrong key or value is found before anything runs."""
+(studies.run.learners), so a wrong key or value is found before anything runs."""
 
 from __future__ import annotations
 
