@@ -134,8 +134,20 @@ def test_lerobot_dataset_has_the_v3_layout_with_its_dtypes_and_one_frame_per_joi
         assert {r["episode_index"] for r in frames} == {e["episode_index"]}
         assert [r["frame_index"] for r in frames] == list(range(e["length"]))
         assert [r["next.done"] for r in frames] == [False] * (e["length"] - 1) + [True]
-        # the action is where the arm is at the next frame
-        assert all(a["action"] == b["observation.state"] for a, b in zip(frames, frames[1:], strict=False))
+        # the action is the servos' targets recorded with the next frame (the episode's last: its own)
+        lo, hi = e["dataset_from_index"], e["dataset_to_index"]
+        targets = [d["command"] for _, d in recorded[lo + 1 : hi]]
+        targets.append(recorded[hi - 1][1]["command"])
+        np.testing.assert_array_equal(np.array([r["action"] for r in frames]), np.array(targets, dtype=np.float32))
+    # the learner's command is not its effect: away from teach mode the targets lead the arm ...
+    pairs = [(a, b) for a, b in zip(rows, rows[1:], strict=False) if a["episode_index"] == b["episode_index"]]
+    gap = [np.abs(np.subtract(a["action"], b["observation.state"])).max() for a, b in pairs]
+    held = [a["human.intervention"] and b["human.intervention"] for a, b in pairs]
+    assert max(g for g, h in zip(gap, held, strict=True) if not h) > 1e-3
+    # ... while the arm the person holds has its targets where their hand moved it: the next state, to
+    # within the physics step of 2 ms between the targets' update and the state's record
+    taught = [g for g, h in zip(gap, held, strict=True) if h]
+    assert taught and np.median(taught) < 5e-3, np.median(taught)
     tasks = pq.read_table(root / "meta/tasks.parquet")
     assert tasks["task_index"].to_pylist() == list(range(info["total_tasks"]))
     assert json.loads(tasks.schema.metadata[b"pandas"])["index_columns"] == ["task"]

@@ -1,8 +1,9 @@
 """A session's recording as frames, one per recorded joint state, streamed in time order.
 
-A frame carries the robot's joints at that instant, the latest image of each camera at or before it, and
-what the person was doing: showing the white card (the human reward) and holding a robot link (an
-intervention: kinesthetic teaching, the arm moves as the person guides it). Inputs recorded at a
+A frame carries the robot's joints at that instant and the position targets its servos held then, the
+latest image of each camera at or before it, and what the person was doing: showing the white card (the
+human reward) and holding a robot link (an intervention: kinesthetic teaching, the arm moves as the
+person guides it). Inputs recorded at a
 frame's time applied in the step that ended then, so they count for that frame.
 """
 
@@ -29,6 +30,7 @@ class Frame:
     episode: int  # index into the session's episodes
     position: list[float]  # joint positions [rad; the finger in m], in `names` order
     velocity: list[float]
+    command: list[float] | None  # the servos' position targets then (None in recordings made before they were)
     card: bool  # the white card is shown
     intervention: bool  # a person holds a robot link: the arm is in teach mode
     images: dict[str, np.ndarray]  # camera -> (H, W, 3) uint8, the latest at or before t (shared, not copied)
@@ -95,17 +97,21 @@ def session_frames(
     pending: dict | None = None
     pending_t = 0.0
     episode = 0
+
+    def frame(state: dict, t: float) -> Frame:
+        nonlocal episode
+        episode = episode_of(starts, t, episode)
+        return Frame(
+            t, episode, state["position"], state["velocity"], state.get("command"), card, intervention, dict(images)
+        )
+
     for msg in reader.messages(topics):
         if pending is not None and msg.t > pending_t + EPS:
-            episode = episode_of(starts, pending_t, episode)
-            yield Frame(pending_t, episode, pending["position"], pending["velocity"], card, intervention, dict(images))
+            yield frame(pending, pending_t)
             pending = None
         if msg.topic == ch.TOPIC_JOINT_STATES:
             if pending is not None:  # two joint states at one instant: the first is a frame of its own
-                episode = episode_of(starts, pending_t, episode)
-                yield Frame(
-                    pending_t, episode, pending["position"], pending["velocity"], card, intervention, dict(images)
-                )
+                yield frame(pending, pending_t)
             pending, pending_t = msg.data, msg.t
         elif msg.topic == ch.TOPIC_HUMAN_INPUTS:
             kind = msg.data.get("kind")
@@ -120,5 +126,4 @@ def session_frames(
         else:
             images[camera_name(msg.topic)] = decode_image(msg.data)
     if pending is not None:
-        episode = episode_of(starts, pending_t, episode)
-        yield Frame(pending_t, episode, pending["position"], pending["velocity"], card, intervention, dict(images))
+        yield frame(pending, pending_t)

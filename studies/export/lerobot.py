@@ -182,6 +182,17 @@ class _Dataset:
         return info
 
 
+def action(frame: Frame, following: Frame | None) -> list[float]:
+    """What moved the arm from `frame` to the `following` frame of its episode: the servos' position
+    targets recorded with that frame (held over the steps between the two). For an arm a person holds,
+    its servos follow their hand, so the target is where the person moved it. The last frame of an
+    episode keeps its own targets. A recording made before targets were recorded gives the joint
+    positions reached by the following frame (the last frame repeats its state)."""
+    if following is None:
+        return frame.command if frame.command is not None else frame.position
+    return following.command if following.command is not None else following.position
+
+
 def export_lerobot(source: ExportSource, out: Path) -> dict[str, Any]:
     """Write the dataset into `out`; returns its info.json. One episode per recorded episode with frames."""
     layout, fps = _layouts(source)
@@ -196,13 +207,13 @@ def export_lerobot(source: ExportSource, out: Path) -> dict[str, Any]:
                 for f in session_frames(reader, starts, objects, layout):
                     if previous is not None:
                         same = f.episode == previous.episode
-                        dataset.frame(previous, f.position if same else previous.position, not same)
+                        dataset.frame(previous, action(previous, f if same else None), not same)
                     if previous is None or f.episode != previous.episode:
                         e = s.episodes[f.episode]
                         dataset.begin_episode(tasks[f.episode], _episode_columns(s, e))
                     previous = f
                 if previous is not None:
-                    dataset.frame(previous, previous.position, True)
+                    dataset.frame(previous, action(previous, None), True)
     finally:
         info = dataset.close()
     return info

@@ -17,10 +17,10 @@ VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.m
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 
 ACTION_DESCRIPTION = (
-    "What moved the arm: the joint positions [rad; the finger in m] it reached by the next frame. While "
-    "human.intervention is true the person's guidance moved it (kinesthetic teaching: the arm in teach "
-    "mode follows the hand); otherwise the learner's command did. The command itself is not recorded; "
-    "the last frame of an episode repeats its state."
+    "What moved the arm to the next frame: the joint position targets [rad; the finger in m] its servos "
+    "held over that interval, i.e. the learner's command. While human.intervention is true the person's "
+    "guidance moved the arm: the servos of the arm they hold follow their hand (kinesthetic teaching), so "
+    "its targets are where the person moved it. The last frame of an episode keeps its own targets."
 )
 
 

@@ -54,6 +54,11 @@ JOINT_STATES_SCHEMA: dict[str, Any] = {
         "position": {**_NUMBERS, "description": "Joint positions [rad or m], same order as names."},
         "velocity": {**_NUMBERS, "description": "Joint velocities [rad/s or m/s]."},
         "effort": {**_NUMBERS, "description": "Joint torques or forces [N m or N]."},
+        "command": {
+            **_NUMBERS,
+            "description": "The servos' position targets [rad or m] then, same order as names: the learner's "
+            "command; for a joint a person holds (teach mode), its own position.",
+        },
     },
     "required": ["names", "position"],
 }

@@ -1,7 +1,8 @@
 """What a session writes to its MCAP file, and how often: the recording consumes the session's events.
 
 Rates are per simulated second: body transforms at `tf_hz` (each body in its parent body's frame, the
-model's body tree), joint states at `joint_hz`, camera images at `image_hz`; every human input, learner
+model's body tree), joint states at `joint_hz` (with the servos' position targets
+then, `command`), camera images at `image_hz`; every human input, learner
 decision and study event as it happens. The session's log lines go to /log (foxglove.Log) as they happen:
 its state changes (session, phase and episode start and end, a live session paused and resumed) at level
 info, warnings (a rejected input) at level warning.
@@ -44,6 +45,9 @@ class SessionLog:
         self._joint_names = names
         self._robot = world.robot
         self._parents = world.frame_parents()  # the body tree /tf is written in
+        # The servos' position targets, in `names` order (one actuator per joint): what the learner
+        # commanded, or in teach mode the held arm's own position (its servos follow the person's hand).
+        self._ctrl = np.concatenate([g.actuators for g in world.index.groups.values()])
         self._phase: str | None = None  # the phase under way, for its start and end lines on /log
         self._started = False
         self._drag_prefix = (json.dumps({"participant": participant, "kind": "drag"})[:-1] + ', "target": [').encode()
@@ -71,12 +75,14 @@ class SessionLog:
         if t >= self._next["joint"] - 1e-9:
             position = np.concatenate(list(obs.joint_pos.values()))
             velocity = np.concatenate(list(obs.joint_vel.values()))
-            if np.isfinite(position).all() and np.isfinite(velocity).all():
-                # Fixed shape: the JSON is a prefix and two number lists, no json.dumps (repr of a float
+            command = self.world.data.ctrl[self._ctrl]
+            if np.isfinite(position).all() and np.isfinite(velocity).all() and np.isfinite(command).all():
+                # Fixed shape: the JSON is a prefix and three number lists, no json.dumps (repr of a float
                 # is valid JSON and round-trips exactly).
                 body = b'],"velocity":['.join(
                     (",".join(map(repr, position.tolist())).encode(), ",".join(map(repr, velocity.tolist())).encode())
                 )
+                body += b'],"command":[' + ",".join(map(repr, command.tolist())).encode()
                 self.recorder.write_json_bytes(TOPIC_JOINT_STATES, t, self._joint_prefix + body + b"]}")
             else:  # never reached by a sane world; keep the message valid JSON (NaN becomes an error there)
                 self.recorder.write_json(
@@ -87,6 +93,7 @@ class SessionLog:
                         "names": self._joint_names,
                         "position": position.tolist(),
                         "velocity": velocity.tolist(),
+                        "command": command.tolist(),
                     },
                 )
             self._next["joint"] = t + 1.0 / self.rates.joint_hz
