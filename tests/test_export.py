@@ -217,8 +217,8 @@ def test_parquet_tables_hold_every_message_of_their_channel(name, sources, expor
         assert t.column_names[:3] == ["session", "t", "log_time_ns"]
     joints = tables["joint_states"].to_pylist()
     assert len(joints) == topics["/joint_states"]
-    assert [(r["t"], r["position"], r["velocity"]) for r in joints] == [
-        (m.t, m.data["position"], m.data["velocity"]) for m in by_topic["/joint_states"]
+    assert [(r["t"], r["position"], r["velocity"], r["command"]) for r in joints] == [
+        (m.t, m.data["position"], m.data["velocity"], m.data["command"]) for m in by_topic["/joint_states"]
     ]
     for table, topic in (("human_inputs", "/human_inputs"), ("learner_decisions", "/learner/decisions"),
                          ("study_events", "/study/events"), ("session_metadata", "/session/metadata")):  # fmt: skip

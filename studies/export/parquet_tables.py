@@ -1,6 +1,6 @@
 """`export_parquet`: one Parquet table per recorded channel, every row keyed by session and time.
 
-    joint_states.parquet      position, velocity (lists, in `names` order) per recorded joint state
+    joint_states.parquet      position, velocity, command (lists, in `names` order) per recorded joint state
     human_inputs.parquet      kind, body, target, point, button, colour and the whole input as JSON
     learner_decisions.parquet learner, decision and the decision's details as JSON
     study_events.parquet      event, phase, trial and details as JSON
@@ -44,7 +44,7 @@ def _schemas() -> dict[str, Any]:
     floats, text = pa.list_(pa.float64()), pa.string()
     return {
         ch.TOPIC_JOINT_STATES: pa.schema([*key, ("robot", text), ("names", pa.list_(text)), ("position", floats),
-                                          ("velocity", floats)]),
+                                          ("velocity", floats), ("command", floats)]),
         ch.TOPIC_HUMAN_INPUTS: pa.schema([*key, ("participant", text), ("kind", text), ("body", text),
                                           ("target", floats), ("point", floats), ("button", text), ("colour", text),
                                           ("by", text), ("data", text)]),
@@ -73,7 +73,7 @@ def _rows(topic: str, key: dict[str, Any], msg: Any) -> list[dict[str, Any]]:
     d = msg.data
     if topic == ch.TOPIC_JOINT_STATES:
         return [{**key, "robot": d.get("robot"), "names": d.get("names"), "position": d.get("position"),
-                 "velocity": d.get("velocity")}]  # fmt: skip
+                 "velocity": d.get("velocity"), "command": _floats(d.get("command"))}]  # fmt: skip
     if topic == ch.TOPIC_HUMAN_INPUTS:
         body = d.get("body")
         return [{**key, "participant": d.get("participant"), "kind": d.get("kind"),
