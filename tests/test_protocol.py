@@ -53,8 +53,8 @@ def test_demo_loads_with_the_documented_shape():
         ("train", "training", 2),
         ("test", "test", 2),
     ]
-    assert p.phases[0].placements[0].components[0].x == (0.30, 0.40)
-    assert p.phases[1].placements[0].components[0].x == (0.35, 0.35)
+    assert p.phases[0].placements[0].components[0].x == (0.39, 0.41)  # on the pick-up place, where the script grasps
+    assert p.phases[1].placements[0].components[0].x == (0.40, 0.40)
     assert p.phases[0].timeout_s == 60.0 and p.source == PROTOCOLS_DIR / "demo.toml"
     assert len(p.hash) == 64 and p.hash == protocol_hash(p)
     assert issubclass(ProtocolError, StudiesError)
@@ -94,9 +94,9 @@ MALFORMED = {
     "robot mismatch": ('robot = "katana"', 'robot = "dexter"', "scenario", "dexter_table, dexter_gestures"),
     "negative episodes": (SECOND_PHASE, "episodes = -1\nexploration = false", "phases[1].episodes", ">= 1"),
     "zero timeout": ("timeout_s = 60.0", "timeout_s = 0", "phases[0].timeout_s", "> 0"),
-    "low > high": ("x = [0.30, 0.40]", "x = [0.40, 0.30]", "phases[0].placement.x", "low <= high"),
-    "short range": ("x = [0.30, 0.40]", "x = [0.30]", "phases[0].placement.x", "[low, high]"),
-    "range for fixed": ("x = 0.35", "x = [0.3, 0.4]", "phases[1].placement.x", "a finite number"),
+    "low > high": ("x = [0.39, 0.41]", "x = [0.41, 0.39]", "phases[0].placement.x", "low <= high"),
+    "short range": ("x = [0.39, 0.41]", "x = [0.39]", "phases[0].placement.x", "[low, high]"),
+    "range for fixed": ("x = 0.40", "x = [0.3, 0.4]", "phases[1].placement.x", "a finite number"),
     "bad distribution": (
         'distribution = "fixed"',
         'distribution = "gauss"',
@@ -168,7 +168,7 @@ def test_schedule_is_deterministic_in_protocol_and_seed():
     assert [(e.phase, e.index) for e in first.episodes] == [("train", 0), ("train", 1)]
     assert [(e.phase, e.exploration) for e in a.participant("P03").episodes] == [("test", False)] * 2
     for e in first.episodes:
-        assert 0.30 <= e.placements[0].x <= 0.40 and -0.05 <= e.placements[0].y <= 0.05
+        assert 0.39 <= e.placements[0].x <= 0.41 and -0.01 <= e.placements[0].y <= 0.01
     with pytest.raises(ProtocolError, match="seed"):
         compile_schedule(p, -1)
 

@@ -72,7 +72,8 @@ def test_run_writes_finished_mcap_files_with_every_channel(demo_run):
             schemas = {m.topic: m.schema_name for m in r.messages(list(FOXGLOVE))}
             assert schemas == FOXGLOVE
             kinds = [m.data["kind"] for m in r.messages(["/human_inputs"])]
-            assert kinds.count("grab") == kinds.count("release") >= 1 and "show_card" in kinds
+            # the demo's can stands at the pick-up place (placement_by "world"): the helper only shows the card
+            assert kinds.count("grab") == kinds.count("release") and "show_card" in kinds
 
 
 def test_database_rows_match_the_recordings(demo_run):
