@@ -30,6 +30,7 @@ from server.errors import (
 from server.live.registry import SessionNotFoundError, SessionRegistry
 from server.routes import study_path
 from server.routes.dashboard import router as dashboard_router
+from server.routes.dashboard_answers import router as dashboard_answers_router
 from server.routes.front import router as front_router
 from server.routes.review import router as review_router
 from server.routes.sessions import router as api_router
@@ -106,6 +107,7 @@ def create_app(
     app.include_router(review_router)
     study_path.install(app)  # /study/{study}/...: link, consent, instructions, session, completion
     app.include_router(dashboard_router)  # /dashboard and /api/studies
+    app.include_router(dashboard_answers_router)  # /api/studies/{id}/answers: the questionnaires' answers
     app.include_router(front_router)  # / : the front page
     return app
 

@@ -179,6 +179,17 @@ class WithdrawIn(BaseModel):
     confirm: Literal[True]
 
 
+AnswerValue = Annotated[str, Field(max_length=10_000)] | Finite | list[Annotated[str, Field(max_length=200)]] | None
+
+
+class QuestionnaireIn(BaseModel):
+    """A participant's answers to one questionnaire block (item id -> value); `final` submits the block."""
+
+    model_config = ConfigDict(extra="forbid")
+    answers: dict[Annotated[str, Field(max_length=64)], AnswerValue] = Field(max_length=500)
+    final: StrictBool = False
+
+
 # -- review (server/routes/review.py) -----------------------------------------------------------------
 class AnnotationIn(BaseModel):
     reviewer: str = Field(min_length=1, max_length=64)

@@ -185,6 +185,26 @@ class StudyParticipants:
                 self.records.db.update_enrollment(e.id, state="running")
             return f"/s/{entry.id}?token={token}"
 
+    # -- questionnaires and the next page (docs/studies.md) --------------------------------------------
+    def session_done(self, e) -> bool:
+        """The participant's live session is over: their latest session row is completed."""
+        return e.state == "completed" or lifecycle.latest_session(self.records.db, e, "completed") is not None
+
+    def pending_questionnaire(self, info: StudyInfo, e):
+        """The first questionnaire block of where they are (before or after the session) not yet submitted."""
+        when = "after" if self.session_done(e) else "before"
+        done = {name for name, row in self.records.db.answers_of(e.participant_id).items() if row.complete}
+        return next((q for q in info.plan.protocol.questionnaires_at(when) if q.name not in done), None)
+
+    def next_page(self, info: StudyInfo, e) -> str:
+        """Where the participant goes now: a questionnaire due, the instructions, the session or the end."""
+        pages = f"/study/{info.name}"  # server/routes/study_path.py
+        if self.pending_questionnaire(info, e) is not None:
+            return f"{pages}/questionnaire"
+        if self.session_done(e):
+            return f"{pages}/complete"
+        return f"{pages}/instructions" if e.state == "consented" else f"{pages}/session"
+
     # -- completion ---------------------------------------------------------------------------------------
     def progress(self, e) -> dict[str, Any]:
         """Where the participant is; the completion code once their data is durably committed."""

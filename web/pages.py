@@ -42,9 +42,9 @@ def render(name: str, **values: object) -> str:
     return environment().get_template(name).render(**values)
 
 
-def notice(title: str, message: str) -> str:
-    """A plain page for errors and ends (expired place, full study, withdrawn)."""
-    return render("notice.html", title=title, message=message)
+def notice(title: str, message: str, study: str = "") -> str:
+    """A plain page for errors and ends (expired place, full study, withdrawn), under the study's title."""
+    return render("notice.html", title=title, message=message, study=study)
 
 
 def asset(name: str) -> tuple[bytes, str] | None:

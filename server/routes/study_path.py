@@ -11,10 +11,13 @@ import secrets
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, FastAPI, Path, Query, Request
+from fastapi.exception_handlers import http_exception_handler, request_validation_exception_handler
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from limits import RateLimitItemPerMinute
 from limits.storage import MemoryStorage
 from limits.strategies import MovingWindowRateLimiter
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from server.auth import new_participant_token, token_hash
 from server.schemas import ConsentIn, Ident, WithdrawIn
@@ -67,10 +70,6 @@ def _with_cookie(response: Response, request: Request, study: str, token: str) -
     return response
 
 
-def _step(study: str, state: str) -> str:
-    return {"consented": "instructions", "running": "session", "completed": "complete"}[state]
-
-
 @router.get("/join", response_class=HTMLResponse, summary="The study link: the consent page, or back to your step")
 def join(
     request: Request,
@@ -85,7 +84,7 @@ def join(
     if token:
         try:
             e = studies.enrollment(info, token)
-            return RedirectResponse(f"/study/{study}/{_step(study, e.state)}", 303, headers=_PAGE)
+            return RedirectResponse(studies.next_page(info, e), 303, headers=_PAGE)
         except StudyPathError:
             pass  # a stale cookie: start again
     if PROLIFIC_PID is not None and SESSION_ID is not None:  # the same person again, without their cookie
@@ -93,14 +92,14 @@ def join(
         if e is not None:
             token = new_participant_token()
             studies.records.db.update_enrollment(e.id, token_hash=token_hash(token))
-            redirect = RedirectResponse(f"/study/{study}/{_step(study, e.state)}", 303, headers=_PAGE)
+            redirect = RedirectResponse(studies.next_page(info, e), 303, headers=_PAGE)
             return _with_cookie(redirect, request, study, token)
     if studies.full(info):
         raise StudyPathError(409, "this study has all the participants it needs; thank you")
     p = info.plan.protocol
     ids = {"PROLIFIC_PID": PROLIFIC_PID, "STUDY_ID": STUDY_ID, "SESSION_ID": SESSION_ID}
     page = render(
-        "consent.html", title=p.description or p.name, version=p.consent.version, text=p.consent.text,
+        "consent.html", title=p.title, version=p.consent.version, text=p.consent.text,
         study=study, ids={k: v for k, v in ids.items() if v is not None}, text_hash=p.consent.text_hash,
     )  # fmt: skip
     return HTMLResponse(page, headers=_PAGE)
@@ -127,12 +126,12 @@ def consent(request: Request, study: StudyName, studies: Service, body: ConsentI
     if request.cookies.get(COOKIE):  # consented already (a second click, the back button): no second person
         try:
             e = studies.enrollment(info, request.cookies.get(COOKIE))
-            return JSONResponse({"next": f"/study/{study}/{_step(study, e.state)}"}, status_code=200)
+            return JSONResponse({"next": studies.next_page(info, e)}, status_code=200)
         except StudyPathError:
             pass  # a stale cookie: this is a new consent
     ids = {"PROLIFIC_PID": body.PROLIFIC_PID, "STUDY_ID": body.STUDY_ID, "SESSION_ID": body.SESSION_ID}
-    token, _ = studies.consent(info, body.version, body.text_hash, ids)
-    response = JSONResponse({"next": f"/study/{study}/instructions"}, status_code=201)
+    token, e = studies.consent(info, body.version, body.text_hash, ids)
+    response = JSONResponse({"next": studies.next_page(info, e)}, status_code=201)
     return _with_cookie(response, request, study, token)
 
 
@@ -140,9 +139,11 @@ def consent(request: Request, study: StudyName, studies: Service, body: ConsentI
 def instructions(request: Request, study: StudyName, studies: Service):
     info = studies.study(study)
     e = studies.enrollment(info, _token(request))
+    if not studies.session_done(e) and studies.pending_questionnaire(info, e) is not None:
+        return RedirectResponse(f"/study/{study}/questionnaire", 303, headers=_PAGE)  # the one before, first
     p = info.plan.protocol
     code = studies.records.db.get_participant(e.participant_id).code
-    page = render("instructions.html", title=p.description or p.name, code=code, text=p.instructions, study=study)
+    page = render("instructions.html", title=p.title, code=code, text=p.instructions, study=study)
     return HTMLResponse(page, headers=_PAGE)
 
 
@@ -150,6 +151,8 @@ def instructions(request: Request, study: StudyName, studies: Service):
 def open_session(request: Request, study: StudyName, studies: Service):
     info = studies.study(study)
     e = studies.enrollment(info, _token(request))
+    if not studies.session_done(e) and studies.pending_questionnaire(info, e) is not None:
+        raise StudyPathError(409, "please answer the questionnaire before the session first")
     return {"viewer": studies.open_session(info, e)}
 
 
@@ -157,10 +160,8 @@ def open_session(request: Request, study: StudyName, studies: Service):
 def session(request: Request, study: StudyName, studies: Service):
     info = studies.study(study)
     e = studies.enrollment(info, _token(request))
-    if e.state == "consented":
-        return RedirectResponse(f"/study/{study}/instructions", 303, headers=_PAGE)
-    if e.state == "completed":
-        return RedirectResponse(f"/study/{study}/complete", 303, headers=_PAGE)
+    if e.state in ("consented", "completed") or studies.pending_questionnaire(info, e) is not None:
+        return RedirectResponse(studies.next_page(info, e), 303, headers=_PAGE)
     return RedirectResponse(studies.open_session(info, e), 303, headers=_PAGE)
 
 
@@ -168,16 +169,27 @@ def session(request: Request, study: StudyName, studies: Service):
 def complete(request: Request, study: StudyName, studies: Service):
     info = studies.study(study)
     e = studies.enrollment(info, _token(request))
+    if studies.session_done(e) and studies.pending_questionnaire(info, e) is not None:
+        return RedirectResponse(f"/study/{study}/questionnaire", 303, headers=_PAGE)
     p = info.plan.protocol
     code = studies.records.db.get_participant(e.participant_id).code
-    page = render("complete.html", title=p.description or p.name, code=code, study=study)
+    page = render("complete.html", title=p.title, code=code, study=study)
     return HTMLResponse(page, headers=_PAGE)
 
 
 @router.get("/status", summary="The participant's progress; `completion_code` once their data is committed")
 def status(request: Request, study: StudyName, studies: Service):
+    """`completion_code` (the study-wide one where the protocol sets it) and `completion_url` appear only
+    once the session's rows and recording are durably committed and every questionnaire after it is
+    submitted; while one is due, `next` names its page."""
     info = studies.study(study)
-    return studies.progress(studies.enrollment(info, _token(request)))
+    e = studies.enrollment(info, _token(request))
+    out = studies.progress(e)
+    spec = info.plan.protocol.study
+    if studies.session_done(e) and studies.pending_questionnaire(info, e) is not None:
+        return {**out, "completion_code": None, "completion_url": None, "next": f"/study/{study}/questionnaire"}
+    code = out["completion_code"] and (spec.completion_code or out["completion_code"])
+    return {**out, "completion_code": code or None, "completion_url": spec.completion_link(code) if code else None}
 
 
 @router.post("/withdraw", summary="Withdraw: delete every row and file of the participant")
@@ -191,9 +203,9 @@ def withdraw(request: Request, study: StudyName, studies: Service, body: Withdra
 
 
 @router.get("/withdrawn", response_class=HTMLResponse, summary="After a withdrawal")
-def withdrawn(study: StudyName):
+def withdrawn(request: Request, study: StudyName):
     message = "You have withdrawn from the study. Everything recorded about you has been deleted."
-    return HTMLResponse(notice("Withdrawn", message), headers=_PAGE)
+    return HTMLResponse(notice("Withdrawn", message, _study_title(request)), headers=_PAGE)
 
 
 def start(app: FastAPI, registry, settings) -> None:
@@ -203,12 +215,59 @@ def start(app: FastAPI, registry, settings) -> None:
 
 
 def install(app: FastAPI) -> None:
-    """Add the study path to the app: its router and its error pages (JSON, or a page for a browser)."""
+    """Add the study path to the app: its routers (the pages, the questionnaires) and its error pages: a
+    browser's page load gets an HTML page in the study's style, an API client JSON."""
+    from server.routes.study_questionnaire import router as questionnaire_router
+
     app.include_router(router)
+    app.include_router(questionnaire_router)
+    json_validation = app.exception_handlers.get(RequestValidationError, request_validation_exception_handler)
 
     @app.exception_handler(StudyPathError)
     async def _(request: Request, exc: StudyPathError):
         headers = {"Retry-After": str(exc.retry_after)} if exc.retry_after else {}
-        if request.method == "GET" and "text/html" in request.headers.get("accept", ""):
-            return HTMLResponse(notice("Sorry", exc.detail), status_code=exc.status, headers={**_PAGE, **headers})
+        if _wants_page(request):
+            page = notice("Sorry", exc.detail, _study_title(request))
+            return HTMLResponse(page, status_code=exc.status, headers={**_PAGE, **headers})
         return JSONResponse({"detail": exc.detail}, status_code=exc.status, headers=headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def _(request: Request, exc: RequestValidationError):
+        if request.url.path.startswith("/study/") and _wants_page(request):
+            page = notice("This link is not valid", invalid_link_message(exc.errors()), _study_title(request))
+            return HTMLResponse(page, status_code=422, headers=_PAGE)
+        return await json_validation(request, exc)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _(request: Request, exc: StarletteHTTPException):
+        if request.url.path.startswith("/study/") and _wants_page(request) and exc.status_code in (404, 405):
+            message = "There is no such page in this study. Please open the study again through its link."
+            page = notice("Sorry", message, _study_title(request))
+            return HTMLResponse(page, status_code=exc.status_code, headers=_PAGE)
+        return await http_exception_handler(request, exc)
+
+
+def _wants_page(request: Request) -> bool:
+    """A browser loading a page (a GET that accepts HTML), not a script's fetch of JSON."""
+    return request.method == "GET" and "text/html" in request.headers.get("accept", "")
+
+
+def _study_title(request: Request) -> str:
+    """The title of the study in the path, shown on its error pages; "" for a study not open here."""
+    name = request.url.path.split("/")[2] if request.url.path.count("/") >= 2 else ""
+    studies = getattr(request.app.state, "study_participants", None)
+    try:
+        return studies.study(name).plan.protocol.title if studies is not None else ""
+    except Exception:  # noqa: BLE001 (an error page must not fail: no such study, no data folder, a bad file)
+        return ""
+
+
+def invalid_link_message(errors) -> str:
+    """What was wrong with a study link, in a participant's words; the values given are not echoed."""
+    locs = [e.get("loc", ()) for e in errors]
+    where = sorted({str(loc[-1]) for loc in locs if len(loc) >= 2 and loc[0] in ("query", "path")})
+    if "study" in where:
+        return "There is no such study here. Please open the study again through the link you were given."
+    ids = ", ".join(w for w in where if w in ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")) or "it"
+    return (f"Part of your study link is not valid ({ids}: letters, digits, '-' and '_', at most 64). Please open "
+            "the study again from the study platform (for example Prolific), or contact the researcher.")  # fmt: skip

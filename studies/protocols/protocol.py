@@ -22,6 +22,10 @@ Format 1 is the same without `[world]`; both load.
     [instructions]  text (string)
     [review]*       codes* (unique non-empty strings): the codes reviewers give intervals of a recorded
                     session (docs/review.md); any format, and left out of the hash when empty
+    [study]*        title*, completion_url*, completion_code*: what participants see and where they go when
+                    done (studies/protocols/study_spec.py); left out of the hash when not set
+    [[questionnaires]]* name, when (before | after), a ready `block` or `items`: asked on the study path
+                    (studies/protocols/questionnaire_spec.py); left out of the hash when there are none
     [[phases]]      name (unique), role (PHASE_ROLES), episodes (>= 1), exploration, person_present
                     (bools), timeout_s (> 0, simulated seconds), notes*, params* (free table for the
                     scenario), placement* (a table or an array of tables, one per object):
@@ -54,8 +58,11 @@ from pathlib import Path
 from typing import Any
 
 from studies.errors import ProtocolError
+from studies.protocols.questionnaire_spec import parse_questionnaires
+from studies.protocols.study_spec import STUDY_KEYS, StudySpec, parse_study
 from studies.protocols.table import REQUIRED, Table
 from studies.protocols.world_spec import WORLD_KEYS, WorldSpec, parse_world
+from studies.questionnaires.items import Questionnaire
 
 FORMAT_VERSIONS = (1, 2)  # 2 adds the optional [world] section
 PARTICIPANT_KINDS = ("simulated", "real")
@@ -186,6 +193,8 @@ class Protocol:
     notes: str = ""
     world: WorldSpec = WorldSpec()  # the [world] section (format 2); defaults: the world's own
     review_codes: tuple[str, ...] = ()  # the [review] section: codes for reviewers' coded intervals
+    study: StudySpec = StudySpec()  # the [study] section: the participants' title, completion URL and code
+    questionnaires: tuple[Questionnaire, ...] = ()  # [[questionnaires]], in file order
     source: Path | None = field(default=None, compare=False)
 
     @cached_property
@@ -230,7 +239,20 @@ class Protocol:
             out["world"] = world
         if self.review_codes:  # only when set: protocols without [review] keep their hash
             out["review"] = {"codes": list(self.review_codes)}
+        if study := self.study.to_dict():  # the same for [study] and [[questionnaires]]
+            out["study"] = study
+        if self.questionnaires:
+            out["questionnaires"] = [q.to_dict() for q in self.questionnaires]
         return out
+
+    @property
+    def title(self) -> str:
+        """What participants see as the study's name: [study] title, else the description, else the name."""
+        return self.study.title or self.description or self.name
+
+    def questionnaires_at(self, when: str) -> tuple[Questionnaire, ...]:
+        """The blocks shown `when` ("before" or "after" the live session), in file order."""
+        return tuple(q for q in self.questionnaires if q.when == when)
 
 
 def protocol_hash(protocol: Protocol) -> str:
@@ -373,7 +395,8 @@ def _participants(t: Table) -> ParticipantPlan:
 
 # fmt: off
 _ROOT_KEYS = ("format_version", "name", "version", "description", "notes", "robot", "scenario", "seed",
-              "world", "learner", "participants", "consent", "instructions", "phases", "review")
+              "world", "learner", "participants", "consent", "instructions", "phases", "review", "study",
+              "questionnaires")
 _PHASE_KEYS = ("name", "role", "episodes", "exploration", "person_present", "timeout_s", "placement",
                "params", "notes")
 # fmt: on
@@ -444,5 +467,7 @@ def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Prot
         notes=root.string("notes", ""),
         world=world,
         review_codes=_review_codes(root.table("review", ("codes",))) if "review" in data else (),
+        study=parse_study(root.table("study", STUDY_KEYS)) if "study" in data else StudySpec(),
+        questionnaires=parse_questionnaires(root),
         source=Path(file) if isinstance(file, Path) else None,
     )

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from studies.report.answers import ANSWER_COLUMNS, answer_rows
 from studies.report.data import ReportError, StudyData, choose_study, database_path, list_studies, load_study
 from studies.report.figures import FORMATS, group_comparison, reward_per_episode, success_vs_baseline
 from studies.report.html import render
@@ -72,6 +73,7 @@ def build_report(
     sessions = session_rows(data, rows)
     write_csv(out / "episodes.csv", rows, EPISODE_COLUMNS)
     write_csv(out / "sessions.csv", sessions, SESSION_COLUMNS)
+    write_csv(out / "answers.csv", answer_rows(data.study, data.answers), ANSWER_COLUMNS)  # questionnaires
     figures = draw_figures(data, rows, figures_dir, fmt)
     page = out / "report.html"
     page.write_text(render(data, rows, sessions, figures, out, SESSION_COLUMNS))

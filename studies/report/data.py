@@ -55,6 +55,7 @@ class StudyData:
     sessions: list[SessionData]
     summary: dict[str, Any] | None  # summary.json of a run folder, if it is this study's
     pilots_left_out: int = 0  # the experimenter's own sessions, not in `sessions` (include_pilots to have them)
+    answers: list = field(default_factory=list)  # (participant, questionnaire answers row) pairs, answers.csv
 
     @property
     def learner(self) -> str:
@@ -162,10 +163,11 @@ def load_study(source: str | Path, study: str | int | None = None, include_pilot
             else:
                 _read_recording(data)
             sessions.append(data)
+        answers = db.study_answers(row.id)
     finally:
         db.close()
     latest = row.id == max(r.id for r in studies)
-    return StudyData(source, row, sessions, _summary_of(source, row) if latest else None, pilots)
+    return StudyData(source, row, sessions, _summary_of(source, row) if latest else None, pilots, answers)
 
 
 def _summary_of(source: Path, study: Study) -> dict[str, Any] | None:

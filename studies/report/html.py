@@ -11,6 +11,7 @@ from typing import Any
 
 import jinja2
 
+from studies.report.answers import SUMMARY_COLUMNS, answer_rows, answer_summary
 from studies.report.data import StudyData
 from studies.report.stats import RANDOM_BASELINE, rate_of
 
@@ -111,4 +112,5 @@ def render(
         name=s.name, info=info, phases=phase_rows(episodes), phase_columns=PHASE_TABLE, baseline=RANDOM_BASELINE,
         key_results=key_results(study.summary), figures=[figure(path, caption, base) for path, caption in figures],
         sessions=sessions, session_columns=session_columns, episodes=episodes, episode_columns=EPISODE_TABLE,
+        answers=answer_summary(answer_rows(s, study.answers)), answer_columns=SUMMARY_COLUMNS,
     )  # fmt: skip

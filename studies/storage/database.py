@@ -20,6 +20,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from studies.errors import StorageError
+from studies.storage.answers import AnswerMethods
 from studies.storage.enrollments import EnrollmentMethods
 from studies.storage.models import (
     ANNOTATION_KINDS,
@@ -92,7 +93,7 @@ def open_database(url: str) -> Database:
     return Database(engine)
 
 
-class Database(EnrollmentMethods):
+class Database(EnrollmentMethods, AnswerMethods):
     """A study database: an engine and the repository methods the studio needs."""
 
     def __init__(self, engine: Engine) -> None:

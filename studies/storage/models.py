@@ -190,3 +190,20 @@ class Annotation(Base):
     end_s: Mapped[float | None] = mapped_column(Float)  # intervals only
     note: Mapped[str] = mapped_column(Text, default="")
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)
+
+class QuestionnaireAnswers(Base):
+    """A participant's answers to one questionnaire block of the protocol ([[questionnaires]]): item id ->
+    value, saved as they answer (`complete` once the block was submitted with every required item)."""
+
+    __tablename__ = "questionnaire_answers"
+    __table_args__ = (UniqueConstraint("participant_id", "questionnaire"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id", ondelete="CASCADE"), index=True)
+    questionnaire: Mapped[str] = mapped_column(String(64))  # the block's name in the protocol
+    block: Mapped[str] = mapped_column(String(32), default="")  # the ready block it is ("godspeed"), or ""
+    answers: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    complete: Mapped[bool] = mapped_column(Boolean, default=False)
+    updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)
+    completed_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+

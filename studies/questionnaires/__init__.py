@@ -1,0 +1,1 @@
+"""Questionnaires of a protocol: item kinds and their answer checks (`items`), the ready blocks (`blocks`)."""
