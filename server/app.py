@@ -28,6 +28,7 @@ from server.errors import (
     SessionStateError,
 )
 from server.live.registry import SessionNotFoundError, SessionRegistry
+from server.redaction import without_paths
 from server.routes import study_path
 from server.routes.dashboard import router as dashboard_router
 from server.routes.dashboard_answers import router as dashboard_answers_router
@@ -72,6 +73,7 @@ def create_app(
         app.state.registry = sessions
         app.state.auth = Authenticator(token, sessions.session_of_token)
         app.state.experimenter_token = token
+        app.state.experimenter_token_new = generated  # printed above, once: `dyad serve` prints it no more
         app.state.demo = None
         app.state.reviews = _review_registry(sessions, settings)  # recorded sessions, opened on demand
         study_path.start(app, sessions, settings)  # participants who join through study links
@@ -101,7 +103,7 @@ def create_app(
         lifespan=lifespan,
     )
     app.dependency_overrides[get_settings] = lambda: settings
-    _install_error_handlers(app)
+    _install_error_handlers(app, settings)
     app.include_router(api_router)
     app.include_router(viewer_router)
     app.include_router(review_router)
@@ -125,8 +127,10 @@ def _review_registry(sessions: SessionRegistry, settings: Settings):
     return ReviewRegistry(resolve)
 
 
-def _install_error_handlers(app: FastAPI) -> None:
+def _install_error_handlers(app: FastAPI, settings: Settings) -> None:
     def problem(status: int, detail, headers: dict[str, str] | None = None) -> JSONResponse:
+        if isinstance(detail, str):  # what failed, not where the studio keeps its files
+            detail = without_paths(detail, settings.data_dir, settings.protocol_dir)
         return JSONResponse({"detail": detail}, status_code=status, headers=headers)
 
     @app.exception_handler(RequestValidationError)

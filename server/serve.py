@@ -3,8 +3,13 @@
 The demo session runs the `demo` protocol live for its first participant: the Katana follows its script,
 the person hands the can over by dragging it and can show the white card; the participant starts each
 round ("Start the round"), so nothing is over before the link is opened. It is recorded and written to
-the database like any study session. Prints the experimenter token and the demo's participant link.
-Tokens in URLs are masked in the access log.
+the database like any study session. Prints the demo's participant link, and where the experimenter
+token is: the token itself is printed once, when it is made (the app's first start on a data folder).
+
+Every log line, uvicorn's access log and the studio's own, passes `server.redaction.RedactSecrets`: no
+query string, token, Prolific id or credential is written, in any encoding. The process umask is 0o077,
+so every file the studio writes (the database and its WAL, recordings, checkpoints, reports, exports) is
+0600 and every folder 0700.
 
 The port is checked before anything is created (`check_port`): a port in use fails at once, leaving the
 data folder untouched. SIGINT (Ctrl-C) and SIGTERM stop the server gracefully (uvicorn closes the app,
@@ -14,28 +19,16 @@ whose shutdown stops every session and closes the database) and `serve` returns 
 from __future__ import annotations
 
 import errno
-import logging
-import re
 import signal
 import socket
 import threading
 
 from server.cli_errors import CliError
-from server.settings import Settings, get_settings
+from server.redaction import install_log_redaction
+from server.settings import TOKEN_FILE, Settings, get_settings
+from studies.storage.private_files import private_umask
 
 DEMO_PROTOCOL = "demo"
-_TOKEN_IN_URL = re.compile(r"(token=)[^&\s\"']+")
-
-
-class RedactTokens(logging.Filter):
-    """Replace `token=...` in log records (uvicorn logs every request's path and query)."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        if isinstance(record.args, tuple):
-            record.args = tuple(_TOKEN_IN_URL.sub(r"\1***", a) if isinstance(a, str) else a for a in record.args)
-        if isinstance(record.msg, str):
-            record.msg = _TOKEN_IN_URL.sub(r"\1***", record.msg)
-        return True
 
 
 def display_base(settings: Settings, port: int | None = None) -> str:
@@ -48,7 +41,10 @@ def display_base(settings: Settings, port: int | None = None) -> str:
 def announce(app, settings: Settings) -> None:
     base = display_base(settings)
     print(f"Dyad Studio on {base}  (API docs: {base}/docs)")
-    print(f"Experimenter token: {app.state.experimenter_token}")
+    if settings.experimenter_token is not None:
+        print("Experimenter token: the one set in DYAD_EXPERIMENTER_TOKEN")
+    elif not getattr(app.state, "experimenter_token_new", False):  # a new one was printed as it was made
+        print(f"Experimenter token: in {settings.data_dir / TOKEN_FILE} (printed only when it was made)")
     print(f"Experimenter dashboard: {base}/dashboard  (sign in with the token)")
     print(f"Study link of the demo protocol: {base}/study/{DEMO_PROTOCOL}/join")
     if app.state.demo is not None:
@@ -69,8 +65,7 @@ def uvicorn_config(app, settings: Settings, **overrides):
     )
     options.update(overrides)
     config = uvicorn.Config(app, **options)
-    for name in ("uvicorn.access", "uvicorn.error"):  # after Config, which (re)configures logging
-        logging.getLogger(name).addFilter(RedactTokens())
+    install_log_redaction()  # after Config, which (re)configures uvicorn's loggers
     return config
 
 
@@ -121,6 +116,7 @@ def serve(settings: Settings | None = None, demo_protocol: str | None = DEMO_PRO
 
     settings = settings or get_settings()
     check_port(settings.host, settings.port)  # before the app, the printed links and the demo session
+    private_umask()  # people's data: whatever the studio writes is its user's alone (0600 files, 0700 folders)
     from sim.gl import check_rendering
 
     check_rendering()  # the live sessions' cameras: no OpenGL backend fails here, with its fix

@@ -15,6 +15,8 @@ from pathlib import Path
 from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from studies.storage.private_files import private_dir
+
 TOKEN_FILE = "experimenter_token"
 TOKEN_BYTES = 32  # 256 bits from `secrets`
 
@@ -65,7 +67,7 @@ def experimenter_token(settings: Settings) -> tuple[str, bool]:
         token = path.read_text().strip()
         if token:
             return token, False
-    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    private_dir(settings.data_dir)
     token = secrets.token_urlsafe(TOKEN_BYTES)
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w") as f:

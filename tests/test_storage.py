@@ -131,7 +131,7 @@ def test_schema_version_mismatch_raises(tmp_path):
         _filled(db)
         with db.engine.begin() as conn:
             conn.execute(text("UPDATE schema_info SET version = 99"))
-    with pytest.raises(StorageError, match=rf"schema version 99, this code reads \[1, {SCHEMA_VERSION}\]") as info:
+    with pytest.raises(StorageError, match=rf"schema version 99, this code reads \[1, 2, {SCHEMA_VERSION}\]") as info:
         open_database(url)
     assert isinstance(info.value, StudiesError)
     with open_database(f"sqlite:///{tmp_path / 'new.db'}") as db, db.engine.connect() as conn:
@@ -152,6 +152,55 @@ def test_a_version_1_database_is_upgraded_in_place_and_keeps_its_rows(tmp_path):
     with open_database(url) as db:
         assert [p.code for p in db.list_participants(study.id)] == before
         with db.engine.connect() as conn:
-            assert conn.execute(text("SELECT version FROM schema_info")).scalar() == SCHEMA_VERSION == 2
+            assert conn.execute(text("SELECT version FROM schema_info")).scalar() == SCHEMA_VERSION == 3
             assert conn.execute(text("SELECT count(*) FROM enrollments")).scalar() == 0
             assert conn.execute(text("SELECT count(*) FROM annotations")).scalar() == 0
+
+
+def test_a_version_2_database_moves_the_platform_ids_into_their_own_table(tmp_path):
+    """Schema 2 kept the Prolific ids in `participants`; opened now, they are in `platform_ids` (read through
+    the participant as before) and the old columns are gone, their bytes with them."""
+    url = f"sqlite:///{tmp_path / 'dyad.db'}"
+    with open_database(url) as db:
+        study, part, _ = _filled(db)
+        with db.engine.begin() as conn:  # what schema 2 wrote: the ids in the participant's row
+            conn.execute(text("DROP TABLE platform_ids"))
+            for column in ("prolific_pid", "study_id_ext", "session_id_ext"):
+                conn.execute(text(f"ALTER TABLE participants ADD COLUMN {column} VARCHAR(128)"))
+            conn.execute(text("UPDATE participants SET prolific_pid = 'ZZOLDPID42', session_id_ext = 'ZZOLDSES42'"))
+            conn.execute(text("UPDATE schema_info SET version = 2"))
+    with open_database(url) as db:
+        person = db.get_participant(part.id)
+        assert (person.prolific_pid, person.study_id_ext, person.session_id_ext) == ("ZZOLDPID42", None, "ZZOLDSES42")
+        with db.engine.connect() as conn:
+            columns = {row[1] for row in conn.exec_driver_sql("PRAGMA table_info(participants)")}
+            assert not columns & {"prolific_pid", "study_id_ext", "session_id_ext"}
+        db.delete_participant(part.id)
+        assert db.checkpoint()
+    for f in tmp_path.iterdir():
+        assert b"ZZOLDPID42" not in f.read_bytes(), f.name
+
+
+def test_erased_rows_leave_no_bytes_in_the_database_or_its_wal(tmp_path):
+    """secure_delete on every connection, and a TRUNCATE checkpoint: a deleted participant's ids are in no
+    free page of dyad.db and the WAL is empty; the files are 0600 and their folder 0700."""
+    folder = tmp_path / "data"
+    with open_database(f"sqlite:///{folder / 'dyad.db'}") as db:
+        with db.engine.connect() as conn:
+            assert conn.exec_driver_sql("PRAGMA secure_delete").scalar() == 1
+        study = db.create_study("s", "p", "ab" * 32, "1")
+        ids = {"PROLIFIC_PID": "ZZPIDsecure0001", "STUDY_ID": "ZZSTUDYsecure01", "SESSION_ID": "ZZSESSsecure001"}
+        person, _ = db.enroll(study.id, "P01", "training", 0, "1" * 64, ("2", "c" * 64), {"slot": 0}, ids=ids)
+        db.add_participant(study.id, "P02", "training", prolific_pid="ZZPIDkept000002")
+        assert db.get_participant(person.id).prolific_pid == "ZZPIDsecure0001"
+        assert (folder / "dyad.db-wal").stat().st_size > 0
+        db.delete_participant(person.id)
+        assert db.checkpoint()
+        assert (folder / "dyad.db-wal").stat().st_size == 0
+        raw = b"".join(f.read_bytes() for f in folder.iterdir())
+        assert not [v for v in ids.values() if v.encode() in raw]
+        assert b"ZZPIDkept000002" in raw  # the other participant's row stays
+        assert {f.name: f.stat().st_mode & 0o777 for f in folder.iterdir()} == {
+            "dyad.db": 0o600, "dyad.db-wal": 0o600, "dyad.db-shm": 0o600
+        }  # fmt: skip
+        assert folder.stat().st_mode & 0o777 == 0o700

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import PurePath
 from typing import Annotated
 
 from fastapi import APIRouter, Body, Request, WebSocket, status
@@ -34,7 +35,13 @@ _input_adapter: TypeAdapter = TypeAdapter(InputIn)
 WS_MAX_MESSAGE = 4096  # [bytes]: an input is a few dozen
 
 
-def _status(entry: SessionEntry) -> SessionStatus:
+def _status(entry: SessionEntry, who: Principal | None = None) -> SessionStatus:
+    """The session's state; a participant's own view names their recording by its file name, not its path
+    on the studio's disk."""
+    status = entry.live.status()
+    if who is not None and who.role == "participant" and isinstance(status.get("study"), dict):
+        mcap = status["study"].get("mcap")
+        status = {**status, "study": {**status["study"], "mcap": PurePath(mcap).name if mcap else None}}
     return SessionStatus(
         id=entry.id,
         scenario=entry.scenario,
@@ -42,7 +49,7 @@ def _status(entry: SessionEntry) -> SessionStatus:
         protocol=entry.protocol,
         participant=entry.participant,
         created_at=entry.created_at,
-        status=entry.live.status(),
+        status=status,
     )
 
 
@@ -127,7 +134,7 @@ def list_sessions(who: Experimenter, sessions: Registry):
 def get_session(who: Caller, entry: Entry):
     """The session's state: the experimenter's, or its own participant's."""
     Authenticator.check_session(who, entry.id)
-    return _status(entry)
+    return _status(entry, who)
 
 
 def _control(name: str, doc: str):

@@ -8,8 +8,10 @@ sessions: server/study_participants.py holds those and calls these).
   MCAP file is closed (its footer magic there) and fsynced to the disk.
 - `start_point`: a returning participant resumes from their last checkpoint (an episode a stop cut short
   runs again).
-- `erase`: withdrawal deletes every row of the participant (cascading to consent, enrollment, sessions,
-  episodes, assignments), their MCAP files and checkpoints, and the study's built reports.
+- `erase`: withdrawal deletes every row of the participant (cascading to their platform ids, consent,
+  enrollment, sessions, episodes, assignments) with SQLite's secure_delete on and then a WAL checkpoint
+  that truncates the WAL, so no page of dyad.db or dyad.db-wal keeps their bytes; their MCAP files and
+  checkpoints; and the study's built reports (which have their episodes in them; rebuilt on demand).
 """
 
 from __future__ import annotations
@@ -29,11 +31,14 @@ from studies.recording.salvage import MCAP_MAGIC
 
 @dataclass(frozen=True)
 class Erased:
-    """What a withdrawal deleted: the participant's code, their sessions and the files removed."""
+    """What a withdrawal deleted: the participant's code, their sessions and the files removed; whether the
+    database's WAL was emptied (False only if another reader kept it busy: it is then emptied at the next
+    erasure or when the studio closes the database)."""
 
     code: str
     sessions: int
     files: int
+    wal_cleared: bool = True
 
 
 def recording_closed(path: str | Path | None) -> bool:
@@ -139,8 +144,11 @@ def erase(records, study_name: str, participant_id: int) -> Erased:
         if f.exists():
             f.unlink()
             removed += 1
+    wal_cleared = db.checkpoint()  # the deleted rows' pages out of the WAL (secure_delete zeroed them)
     reports = records.data_dir / "reports"
-    for report in (reports / f"study{person.study_id}", reports / f"study{person.study_id}-with-pilots"):
+    study = db.get_study(person.study_id)
+    built = (f"study{study.id}", f"study{study.id}-with-pilots", study.name)  # the dashboard's, `dyad report`'s
+    for report in (reports / name for name in built):
         if report.is_dir():  # a built report has their episodes in it: it goes too (it can be rebuilt)
             shutil.rmtree(report)
-    return Erased(person.code, len(sessions), removed)
+    return Erased(person.code, len(sessions), removed, wal_cleared)

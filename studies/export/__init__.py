@@ -13,6 +13,7 @@ from typing import Any
 
 from studies.export.errors import ExportError
 from studies.export.source import ExportSource, resolve_source
+from studies.storage.private_files import make_tree_private
 
 
 def _lerobot(source: ExportSource, out: Path) -> Any:
@@ -56,4 +57,6 @@ def export(source: str | Path, fmt: str, out: str | Path, study: str | None = No
     path = check_out(out)
     sessions = resolve_source(source, study)
     path.mkdir(parents=True, exist_ok=True)
-    return FORMATS[fmt](sessions, path)
+    written = FORMATS[fmt](sessions, path)
+    make_tree_private(path)  # people's data: folders 0700, files 0600
+    return written

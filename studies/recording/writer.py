@@ -27,6 +27,7 @@ from sim.geometry import GeomSpec, Pose
 from studies.recording import channels as ch
 from studies.recording.errors import RecordingError
 from studies.recording.frame_tree import ParentFrames
+from studies.storage.private_files import private_file
 
 # Seconds of wall time between automatic flushes: bounds what a SIGKILL can lose to about this much.
 AUTO_FLUSH_INTERVAL_S = 1.0
@@ -203,6 +204,7 @@ class SessionRecorder:
             writer = foxglove.open_mcap(path, allow_overwrite=overwrite, context=context, writer_options=options)
         except Exception as exc:  # foxglove-sdk raises its own exception types for I/O failures
             raise RecordingError(f"cannot create {path}: {exc}") from exc
+        private_file(path)  # 0600: a participant's recording (the studio's folders are 0700 besides)
         recorder = cls(path, writer, context, os.open(path, os.O_RDONLY))
         writer.write_metadata(ch.METADATA_SESSION, strings)
         recorder.write_json(ch.TOPIC_SESSION_METADATA, 0.0, meta)

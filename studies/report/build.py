@@ -19,6 +19,7 @@ from studies.report.figures import FORMATS, group_comparison, reward_per_episode
 from studies.report.html import render
 from studies.report.learner_figures import decision_boundary, map_potentials, recruited_states
 from studies.report.tables import EPISODE_COLUMNS, SESSION_COLUMNS, episode_rows, session_rows, write_csv
+from studies.storage.private_files import make_tree_private
 
 __all__ = ["ReportError", "build_report", "default_out", "draw_figures"]
 
@@ -60,8 +61,8 @@ def build_report(
     rows = episode_rows(data)
     if not rows:
         pilots = f" ({data.pilots_left_out} pilot sessions left out: include them to see theirs)"
-        raise ReportError(
-            f"{source}: study {data.study.id} ({data.study.name}) has no finished episode yet"
+        raise ReportError(  # the study, not the folder: the studio shows this to the experimenter's browser
+            f"study {data.study.id} ({data.study.name}) has no finished episode yet"
             + (pilots if data.pilots_left_out else "")
         )
     out = Path(out)
@@ -77,6 +78,7 @@ def build_report(
     figures = draw_figures(data, rows, figures_dir, fmt)
     page = out / "report.html"
     page.write_text(render(data, rows, sessions, figures, out, SESSION_COLUMNS))
+    make_tree_private(out)  # people's data: folders 0700, files 0600
     return page
 
 

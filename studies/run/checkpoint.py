@@ -12,6 +12,7 @@ import numpy as np
 
 from sim.world import WorldState
 from studies.errors import StudiesError
+from studies.storage.private_files import write_private
 
 CHECKPOINT_VERSION = 1
 
@@ -34,7 +35,7 @@ class Checkpoint:
         buf = io.BytesIO()
         np.savez(buf, physics=self.world.physics, meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8))
         tmp = Path(path).with_suffix(".tmp")
-        tmp.write_bytes(buf.getvalue())
+        write_private(tmp, buf.getvalue())  # 0600: a participant's state
         tmp.replace(path)
 
     @classmethod

@@ -35,6 +35,7 @@ from studies.run.rows import episode_row, study_name
 from studies.run.seeding import learner_rng
 from studies.run.session import EpisodeResult
 from studies.storage.models import PILOT
+from studies.storage.private_files import private_dir
 
 log = logging.getLogger(__name__)
 
@@ -98,6 +99,7 @@ class StudyRecords:
             if self._db is None:
                 from studies.storage.database import open_database
 
+                private_dir(self.data_dir)
                 self._db = open_database(self.database_url)
                 for r in recover_interrupted(self._db, self.recordings):
                     what = "recovered interrupted live session %s: %d messages in %s"
@@ -122,8 +124,8 @@ class StudyRecords:
             else:
                 person = db.get_participant(plan.participant_id)
             row = db.create_session(person.id, plan.seed, plan.protocol.hash)
-        self.recordings.mkdir(parents=True, exist_ok=True)
-        self.checkpoints.mkdir(parents=True, exist_ok=True)
+        private_dir(self.recordings)  # people's data: only the studio's user reads it (0700, files 0600)
+        private_dir(self.checkpoints)
         mcap = (self.recordings / f"{plan.study_name}_{person.code}_s{row.id}.mcap").resolve()
         ckpt = self.checkpoint_path(plan.study_name, person.code, row.id)
         return SessionRecord(study_id, person.id, row.id, mcap, ckpt, code=person.code)

@@ -1,27 +1,33 @@
 """The study database: `open_database(url)` and thin repository methods over the models of storage_models.
 
 SQLite by default (`sqlite:///data/dyad.db`), PostgreSQL by URL through the same code. On SQLite every
-connection runs in WAL mode with foreign keys on and `synchronous=NORMAL`; consent records are written
-with `synchronous=FULL` so that an acknowledged consent survives a power cut. Methods return detached
-model instances (all columns loaded); they raise `StorageError` for missing rows and bad values.
+connection runs in WAL mode with foreign keys on, `synchronous=NORMAL` and `secure_delete=ON` (deleted
+rows are overwritten with zeros, not left in free pages); consent records are written with
+`synchronous=FULL` so that an acknowledged consent survives a power cut, and `checkpoint()` empties the
+WAL file (`wal_checkpoint(TRUNCATE)`) once a participant is erased. The database file, its WAL and its
+shared-memory file are mode 0600, its folder 0700. Methods return detached model instances (all columns
+loaded); they raise `StorageError` for missing rows and bad values.
 """
 
 from __future__ import annotations
 
 import datetime as dt
+import logging
 import math
+import os
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
 
-from sqlalchemy import Engine, create_engine, delete, event, inspect, make_url, select
+from sqlalchemy import Engine, create_engine, delete, event, inspect, make_url, select, text
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from studies.errors import StorageError
 from studies.storage.answers import AnswerMethods
-from studies.storage.enrollments import EnrollmentMethods
+from studies.storage.enrollments import EnrollmentMethods, platform_ids
 from studies.storage.models import (
     ANNOTATION_KINDS,
     PARTICIPANT_ROLES,
@@ -41,11 +47,17 @@ from studies.storage.models import (
     StudySession,
     utc_now,
 )
+from studies.storage.private_files import DIR_MODE, FILE_MODE, private_file
+
+log = logging.getLogger(__name__)
 
 DEFAULT_DATABASE_URL = "sqlite:///data/dyad.db"
 # Versions upgraded in place on open. 1 -> 2 only added tables (enrollments, annotations), which
-# `create_all` adds; a migration that changes existing tables must be written here when one comes.
-MIGRATABLE = (1,)
+# `create_all` adds; 2 -> 3 moves the platform's ids out of `participants` into `platform_ids`
+# (`_move_platform_ids`).
+MIGRATABLE = (1, 2)
+PLATFORM_ID_COLUMNS = ("prolific_pid", "study_id_ext", "session_id_ext")
+CHECKPOINT_TRIES = 50  # wal_checkpoint(TRUNCATE) waits for readers itself (the busy timeout); then retried
 _Row = TypeVar("_Row", bound=Base)
 
 
@@ -54,15 +66,38 @@ def _on_sqlite_connect(dbapi_connection: Any, _record: Any) -> None:
     cursor.execute("PRAGMA journal_mode=WAL")
     cursor.execute("PRAGMA foreign_keys=ON")
     cursor.execute("PRAGMA synchronous=NORMAL")
+    cursor.execute("PRAGMA secure_delete=ON")  # a deleted row's bytes are zeroed, not left in free pages
     cursor.close()
+
+
+def _sqlite_files(database: str) -> list[Path]:
+    return [Path(database + suffix) for suffix in ("", "-wal", "-shm")]
+
+
+def _move_platform_ids(engine: Engine) -> None:
+    """Schema 2 -> 3: the participants' platform ids move to `platform_ids`; their old columns are dropped
+    (on SQLite with secure_delete on, so their bytes go too)."""
+    columns = {c["name"] for c in inspect(engine).get_columns("participants")}
+    if not columns.issuperset(PLATFORM_ID_COLUMNS):
+        return
+    with engine.begin() as conn:
+        ids = ", ".join(PLATFORM_ID_COLUMNS)
+        anything = " OR ".join(f"{c} IS NOT NULL" for c in PLATFORM_ID_COLUMNS)
+        moved = f"INSERT INTO platform_ids (participant_id, {ids}) SELECT id, {ids} FROM participants WHERE {anything}"
+        conn.execute(text(moved))
+        for column in PLATFORM_ID_COLUMNS:
+            conn.execute(text(f"ALTER TABLE participants DROP COLUMN {column}"))
 
 
 def open_database(url: str) -> Database:
     """Connect, create missing tables, and check (or, for a new database, store) the schema version."""
     parsed = make_url(url)
     sqlite = parsed.get_backend_name() == "sqlite"
-    if sqlite and parsed.database not in (None, "", ":memory:"):
-        Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
+    on_disk = sqlite and parsed.database not in (None, "", ":memory:")
+    if on_disk:
+        Path(parsed.database).parent.mkdir(mode=DIR_MODE, parents=True, exist_ok=True)  # a folder made here: 0700
+        # Made 0600 before SQLite opens it: SQLite gives the WAL and shared-memory files the database's mode.
+        os.close(os.open(parsed.database, os.O_WRONLY | os.O_CREAT, FILE_MODE))
     where = parsed.render_as_string(hide_password=True)
     engine = create_engine(url)
     if sqlite:
@@ -80,6 +115,7 @@ def open_database(url: str) -> Database:
                 "open it with the studio version that wrote it, or open a new database"
             )
         Base.metadata.create_all(engine)  # a new database, or the tables a migration adds
+        _move_platform_ids(engine)
         with Session(engine) as s:
             info = s.get(SchemaInfo, 1)
             if info is None:
@@ -90,7 +126,12 @@ def open_database(url: str) -> Database:
     except BaseException:
         engine.dispose()
         raise
-    return Database(engine)
+    database = Database(engine)
+    if on_disk:
+        database.checkpoint()  # a migration's old pages out of the WAL
+        for f in _sqlite_files(parsed.database):  # a database a looser umask made before
+            private_file(f)
+    return database
 
 
 class Database(EnrollmentMethods, AnswerMethods):
@@ -102,6 +143,20 @@ class Database(EnrollmentMethods, AnswerMethods):
 
     def close(self) -> None:
         self.engine.dispose()
+
+    def checkpoint(self) -> bool:
+        """Copy the WAL into the database file and truncate the WAL to zero bytes (SQLite), so that what was
+        deleted is in no page of either; whether it completed. A no-op, True, on other databases."""
+        if not self.is_sqlite:
+            return True
+        for _ in range(CHECKPOINT_TRIES):
+            with self.engine.connect() as conn:
+                busy, _log, _done = conn.exec_driver_sql("PRAGMA wal_checkpoint(TRUNCATE)").one()
+            if not busy:
+                return True
+            time.sleep(0.1)  # a reader on an older snapshot: it ends in milliseconds
+        log.error("study database: the WAL checkpoint stayed busy; deleted rows may remain in the WAL file")
+        return False
 
     def __enter__(self) -> Database:
         return self
@@ -174,7 +229,7 @@ class Database(EnrollmentMethods, AnswerMethods):
             self._get(s, Study, study_id)
             row = Participant(
                 study_id=study_id, code=code, role=role, group=group, profile=profile, status=status,
-                prolific_pid=prolific_pid, study_id_ext=study_id_ext, session_id_ext=session_id_ext,
+                platform=platform_ids(prolific_pid, study_id_ext, session_id_ext),
             )  # fmt: skip
             s.add(row)
         return row
@@ -187,7 +242,7 @@ class Database(EnrollmentMethods, AnswerMethods):
             self._get(s, Study, study_id)
             taken = set(s.scalars(select(Participant.code).where(Participant.study_id == study_id)))
             code = next(c for k in range(1, len(taken) + 2) if (c := f"{slot_code}-pilot{k}") not in taken)
-            row = Participant(study_id=study_id, code=code, role=PILOT, group=group, status="enrolled")
+            row = Participant(study_id=study_id, code=code, role=PILOT, group=group, status="enrolled", platform=None)
             s.add(row)
             s.flush()  # its id
             decision = {"kind": "pilot", "slot": slot, "code": slot_code, "group": group}
@@ -237,7 +292,9 @@ class Database(EnrollmentMethods, AnswerMethods):
             return list(s.scalars(stmt.order_by(ConsentRecord.id)))
 
     def delete_participant(self, participant_id: int) -> list[str]:
-        """Delete a participant and (by cascade) all their rows; returns their sessions' MCAP paths."""
+        """Delete a participant and (by cascade) all their rows, their platform ids included; returns their
+        sessions' MCAP paths. On SQLite the rows' bytes are zeroed (secure_delete); `checkpoint()` then
+        clears them from the WAL file."""
         with self._session() as s:
             self._get(s, Participant, participant_id)
             stmt = select(StudySession.mcap_path).where(StudySession.participant_id == participant_id)

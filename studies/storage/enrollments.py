@@ -19,6 +19,7 @@ from studies.storage.models import (
     ConsentRecord,
     Enrollment,
     Participant,
+    PlatformIds,
     Study,
     utc_now,
 )
@@ -48,8 +49,7 @@ class EnrollmentMethods:
             self._get(s, Study, study_id)
             person = Participant(
                 study_id=study_id, code=code, role=role, group=group, status="consented", created_at=at,
-                prolific_pid=ids.get("PROLIFIC_PID"), study_id_ext=ids.get("STUDY_ID"),
-                session_id_ext=ids.get("SESSION_ID"),
+                platform=platform_ids(ids.get("PROLIFIC_PID"), ids.get("STUDY_ID"), ids.get("SESSION_ID")),
             )  # fmt: skip
             s.add(person)
             s.flush()  # its id
@@ -87,6 +87,13 @@ class EnrollmentMethods:
                     raise StorageError(f"enrollment has no settable column {key!r}")
                 setattr(row, key, value)
         return row
+
+
+def platform_ids(prolific_pid: str | None, study_id_ext: str | None, session_id_ext: str | None) -> PlatformIds | None:
+    """The platform-ids row of a new participant, or None when the platform gave none."""
+    if prolific_pid is None and study_id_ext is None and session_id_ext is None:
+        return None
+    return PlatformIds(prolific_pid=prolific_pid, study_id_ext=study_id_ext, session_id_ext=session_id_ext)
 
 
 def _check(value: str, allowed: Any, what: str) -> None:

@@ -18,9 +18,10 @@ from sqlalchemy import (
     TypeDecorator,
     UniqueConstraint,
 )
-from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-SCHEMA_VERSION = 2  # 2: annotations (review) and enrollments (participants who joined through a study link)
+SCHEMA_VERSION = 3  # 2: annotations (review) and enrollments (participants who joined through a study link);
+# 3: the platform's identifiers (Prolific ids) moved out of `participants` into `platform_ids`
 PILOT = "pilot"  # an experimenter's own session of a schedule slot (studies/run/study_records.py): never in the data
 PARTICIPANT_ROLES = ("training", "test", PILOT)  # a string column: `pilot` needed no schema change
 PARTICIPANT_STATUSES = ("enrolled", "consented", "active", "completed", "withdrawn")
@@ -88,15 +89,41 @@ class Participant(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
-    prolific_pid: Mapped[str | None] = mapped_column(String(128))
-    study_id_ext: Mapped[str | None] = mapped_column(String(128))
-    session_id_ext: Mapped[str | None] = mapped_column(String(128))
     code: Mapped[str] = mapped_column(String(16))  # P01, P02, ... within the study
     role: Mapped[str] = mapped_column(String(16))  # PARTICIPANT_ROLES; a pilot's slot is in its Assignment
     group: Mapped[str | None] = mapped_column("group_name", String(64))  # "group" is an SQL keyword
     profile: Mapped[str | None] = mapped_column(String(64))  # simulated profile; None for real people
     status: Mapped[str] = mapped_column(String(16), default="enrolled")  # PARTICIPANT_STATUSES
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)
+    # Their recruitment platform's ids, in a table of their own (loaded with the row, deleted with it).
+    platform: Mapped[PlatformIds | None] = relationship(
+        lazy="joined", cascade="all, delete-orphan", passive_deletes=True, single_parent=True
+    )
+
+    @property
+    def prolific_pid(self) -> str | None:
+        return None if self.platform is None else self.platform.prolific_pid
+
+    @property
+    def study_id_ext(self) -> str | None:
+        return None if self.platform is None else self.platform.study_id_ext
+
+    @property
+    def session_id_ext(self) -> str | None:
+        return None if self.platform is None else self.platform.session_id_ext
+
+
+class PlatformIds(Base):
+    """A participant's identifiers on the recruitment platform (Prolific's PROLIFIC_PID, STUDY_ID and
+    SESSION_ID), kept apart from the study data: reports, exports and recordings name the participant by
+    their pseudonymous code (P01, ...) only; the row cascades away with its participant."""
+
+    __tablename__ = "platform_ids"
+
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id", ondelete="CASCADE"), primary_key=True)
+    prolific_pid: Mapped[str | None] = mapped_column(String(128))
+    study_id_ext: Mapped[str | None] = mapped_column(String(128))
+    session_id_ext: Mapped[str | None] = mapped_column(String(128))
 
 
 class ConsentRecord(Base):
