@@ -57,7 +57,7 @@ DEFAULT_DATABASE_URL = "sqlite:///data/dyad.db"
 # (`_move_platform_ids`).
 MIGRATABLE = (1, 2)
 PLATFORM_ID_COLUMNS = ("prolific_pid", "study_id_ext", "session_id_ext")
-CHECKPOINT_TRIES = 50  # wal_checkpoint(TRUNCATE) waits for readers itself (the busy timeout); then retried
+CHECKPOINT_TRIES = 3  # wal_checkpoint(TRUNCATE) waits for readers itself (SQLite's busy timeout) each time
 _Row = TypeVar("_Row", bound=Base)
 
 
