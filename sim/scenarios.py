@@ -28,6 +28,7 @@ KATANA_TABLE_TOP = 0.75
 CAN_RADIUS, CAN_HALF_HEIGHT = 0.025, 0.05
 PICKUP_XY = (0.40, 0.0)
 BOX1_XY, BOX2_XY = (0.18, 0.34), (0.18, -0.34)  # box 1 on the robot's left, box 2 on its right
+CAN_DROP_BOXES = {"box1": BOX1_XY, "box2": BOX2_XY}  # where a dropped can may land, besides the table
 # The Katana stands on a pedestal: its wrist pitch (±116.5°) rules out reaching down to the table from
 # the table's own level, and 0.20 m up it reaches the pick-up place and both boxes with the gripper
 # tilted 45-60° down (checked by inverse kinematics over the scene's targets).
@@ -207,9 +208,11 @@ class CanDropped:
             self.still_since = t
         if t - self.still_since < self.STILL_FOR:
             return None
-        boxes = (("box1", BOX1_XY), ("box2", BOX2_XY))
         h = self.BOX_HALF
-        return next((name for name, (bx, by) in boxes if abs(pos[0] - bx) < h and abs(pos[1] - by) < h), "table")
+        return next(
+            (name for name, (bx, by) in CAN_DROP_BOXES.items() if abs(pos[0] - bx) < h and abs(pos[1] - by) < h),
+            "table",
+        )
 
 
 _DEXTER_TABLE_SPEC = ObjectSpec(BALL_RADIUS, (0.45, 1.55), (-0.7, 0.7))

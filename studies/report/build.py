@@ -14,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from studies.report.answers import ANSWER_COLUMNS, answer_rows
+from studies.report.chance import Chance, chance_levels, protocol_of
 from studies.report.data import ReportError, StudyData, choose_study, database_path, list_studies, load_study
 from studies.report.figures import FORMATS, group_comparison, reward_per_episode, success_vs_baseline
 from studies.report.html import render
@@ -25,20 +26,31 @@ __all__ = ["ReportError", "build_report", "default_out", "draw_figures"]
 
 CAPTIONS = {
     "reward_per_episode": "Accumulated reward per episode in study order (cf. 001 Figs. 3, 4, 6).",
-    "success_vs_baseline": "Success rate per phase with 95 % Wilson intervals against chance 0.25 (cf. 000 Fig. 7).",
+    "success_vs_baseline": "Success rate per phase with 95 % Wilson intervals against each phase's chance level, "
+    "from the protocol (cf. 000 Fig. 7).",
     "group_comparison": "Groups, profiles or roles compared: success and reward (cf. 000 Figs. 8, 10).",
     "map_potentials": "Cognitive map: transition potentials across rewards and the reversal (cf. 002 Fig. 5).",
     "recruited_states": "Recruited states in the workspace and the map's growth (cf. 002 Figs. 6, 7).",
-    "decision_boundary": "Ball positions, grasped or not, and the learned boundary on x (cf. 001 Fig. 5).",
+    "decision_boundary": "Where the object was, reached or not (grasped: 001; touched: 000's arm-length stage), "
+    "and the boundary the learner drew (cf. 001 Fig. 5).",
 }
 
 
-def draw_figures(study: StudyData, rows: list[dict], figures: Path, fmt: str) -> list[tuple[Path, str]]:
+def study_chances(study: StudyData) -> dict[str, Chance]:
+    """Each phase's chance level, from the study's protocol file (empty when it is not at hand)."""
+    s = study.study
+    return chance_levels(protocol_of(study.source, s.protocol_name, s.protocol_hash))
+
+
+def draw_figures(
+    study: StudyData, rows: list[dict], figures: Path, fmt: str, chances: dict[str, Chance] | None = None
+) -> list[tuple[Path, str]]:
     """Every figure the data allow, as (path, caption)."""
+    chances = study_chances(study) if chances is None else chances
     drawn = [
         reward_per_episode(rows, figures, fmt),
-        success_vs_baseline(rows, figures, fmt),
-        group_comparison(rows, figures, fmt),
+        success_vs_baseline(rows, figures, fmt, chances),
+        group_comparison(rows, figures, fmt, chances),
         map_potentials(study, figures, fmt),
         recruited_states(study, figures, fmt),
         decision_boundary(study, rows, figures, fmt),
@@ -75,9 +87,10 @@ def build_report(
     write_csv(out / "episodes.csv", rows, EPISODE_COLUMNS)
     write_csv(out / "sessions.csv", sessions, SESSION_COLUMNS)
     write_csv(out / "answers.csv", answer_rows(data.study, data.answers), ANSWER_COLUMNS)  # questionnaires
-    figures = draw_figures(data, rows, figures_dir, fmt)
+    chances = study_chances(data)
+    figures = draw_figures(data, rows, figures_dir, fmt, chances)
     page = out / "report.html"
-    page.write_text(render(data, rows, sessions, figures, out, SESSION_COLUMNS))
+    page.write_text(render(data, rows, sessions, figures, out, SESSION_COLUMNS, chances))
     make_tree_private(out)  # people's data: folders 0700, files 0600
     return page
 

@@ -1,7 +1,7 @@
 """The statistics of the report: Wilson score intervals for success rates, and rates by group.
 
-000 Fig. 7 compares success rates with a random baseline (0.25: one of four objects); with the few
-episodes a study has, the normal approximation misbehaves near 0 and 1, so intervals are Wilson's.
+000 Fig. 7 compares success rates with a random baseline (each phase's own: studies/report/chance.py); with
+the few episodes a study has, the normal approximation misbehaves near 0 and 1, so intervals are Wilson's.
 """
 
 from __future__ import annotations
@@ -9,8 +9,6 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-
-RANDOM_BASELINE = 0.25  # 000 Fig. 7: one object of four by chance
 
 
 @dataclass(frozen=True)

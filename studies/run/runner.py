@@ -1,9 +1,9 @@
 """Headless runs: a protocol with simulated participants, as fast as the CPU allows, fully recorded.
 
 `run_protocol` writes, under the output folder: one MCAP file per session, the SQLite database
-(`dyad.db`), a checkpoint per session (`checkpoints/`), and `summary.json`. At start it salvages what
-an interrupted earlier run left behind (`studies.run.recovery`): their MCAP files are repaired up to the
-last flush and the sessions marked `recovered`.
+(`dyad.db`), a checkpoint per session (`checkpoints/`), the protocol file (`protocols/<name>.toml`) and
+`summary.json`. At start it salvages what an interrupted earlier run left behind (`studies.run.recovery`):
+their MCAP files are repaired up to the last flush and the sessions marked `recovered`.
 """
 
 from __future__ import annotations
@@ -80,6 +80,7 @@ def run_protocol(
         check_rendering()  # no OpenGL backend
     out = Path(out)
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    keep_protocol(protocol, out)
     db = open_database(f"sqlite:///{(out / 'dyad.db').resolve()}")
     try:
         for r in recover_interrupted(db):
@@ -129,6 +130,18 @@ def run_protocol(
         return summary
     finally:
         db.close()
+
+
+def keep_protocol(protocol: Protocol, out: Path) -> None:
+    """The protocol file beside its run, `protocols/<name>.toml`: the folder says what ran (the report
+    reads its chance levels there, a protocol outside the registry included)."""
+    if protocol.source is None or not protocol.source.is_file():
+        return
+    text = protocol.source.read_bytes()
+    kept = out / "protocols" / f"{protocol.name}.toml"
+    if not kept.is_file() or kept.read_bytes() != text:
+        kept.parent.mkdir(exist_ok=True)
+        kept.write_bytes(text)
 
 
 def world_config_for(protocol: Protocol, base: WorldConfig | None = None) -> WorldConfig:
