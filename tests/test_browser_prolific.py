@@ -2,9 +2,9 @@
 SESSION_ID) through a questionnaire before the session (a reload keeps the answers given), one round of
 the live 3D session, Godspeed and NASA-TLX after it, to the completion page, which sends them to the
 protocol's completion URL with the study-wide code once everything is committed; the answers are then in
-answers.csv. Prolific's completion URL is served by the test itself (Playwright answers requests to
+answers.csv and on the dashboard. Prolific's completion URL is served by the test itself (Playwright answers requests to
 app.prolific.com: no internet is reached). Screenshots: docs/screenshots/study_questionnaire.png,
-study_tlx.png, study_redirect.png, study_error.png.
+study_tlx.png, study_redirect.png, study_error.png, dashboard_answers.png.
 """
 
 from __future__ import annotations
@@ -114,6 +114,18 @@ def test_a_prolific_participant_goes_from_the_link_to_the_completion_redirect(st
         assert mine[("about_you", "age")] == "34" and mine[("about_you", "devices")] == "touchpad"
         assert mine[("godspeed", "likeability_1")] == "4" and mine[("workload", "frustration")] == "35"
         assert len(rows) == 5 + 24 + 6 and {r["participant"] for r in rows} == {"P01"}
+
+        board = context.new_page()  # the experimenter sees the answers and the blocks' scores
+        board.goto(f"{base}/dashboard")
+        board.locator("#token").fill(TOKEN)
+        board.locator("#login button").click()
+        board.locator("#studies tbody tr", has_text=STUDY).get_by_role("button", name="open").click()
+        board.locator('#answers tr[data-questionnaire="workload"]').wait_for()
+        assert board.locator("#answers tbody tr").count() == 3
+        assert "likeability 4" in board.locator('#answers tr[data-questionnaire="godspeed"]').inner_text()
+        assert "raw_tlx 35" in board.locator('#answers tr[data-questionnaire="workload"]').inner_text()
+        assert "age: 34" in board.locator('#answers tr[data-questionnaire="about_you"]').inner_text()
+        board.locator("#answers").screenshot(path=str(SHOTS / "dashboard_answers.png"))
     finally:
         context.close()
 

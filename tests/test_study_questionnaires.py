@@ -115,6 +115,9 @@ def test_a_participant_answers_before_and_after_the_session_then_gets_the_study_
     report = (tmp_path / "report" / "report.html").read_text()
     assert "Questionnaires" in report and "raw_tlx" in report and "perceived_safety" in report
 
+    r = client.post(f"/study/{STUDY}/withdraw", json={"confirm": True})  # the answers go with the participant
+    assert r.status_code == 200 and db.study_answers(1) == []
+
 
 def test_a_bad_prolific_id_gets_a_page_in_the_studys_style_and_api_clients_json(client):
     client.cookies.clear()

@@ -17,6 +17,7 @@ STATIC = Path(__file__).resolve().parent / "static"
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 ASSETS = {
     "study.css": "text/css", "study.js": "text/javascript", "dashboard.js": "text/javascript",
+    "dashboard_answers.js": "text/javascript",
     # uPlot 1.6.32 (npm `uplot`, MIT: uPlot.LICENSE), the dashboard's chart, served here rather than from a CDN
     "uPlot.iife.min.js": "text/javascript", "uPlot.min.css": "text/css", "uPlot.LICENSE": "text/plain",
 }  # fmt: skip

@@ -13,6 +13,7 @@ from collections import Counter, defaultdict
 from typing import Any
 
 from studies.questionnaires.blocks import GODSPEED, NASA_TLX
+from studies.questionnaires.scoring import scores
 
 ANSWER_COLUMNS = (
     "study_id", "study", "protocol", "participant", "role", "group",
@@ -56,16 +57,14 @@ def answer_summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         mine = [r for r in done if r["questionnaire"] == name]
         block = mine[0]["block"]
         if block in ("godspeed", "nasa_tlx"):
-            per = defaultdict(lambda: defaultdict(list))  # scale -> participant -> values
+            given = defaultdict(dict)  # participant -> item -> value
             for r in mine:
-                per[r["scale"]][r["participant"]].append(float(r["value"]))
-            for scale, people in per.items():
-                out.append(_numbers(name, scale, [statistics.fmean(v) for v in people.values()]))
-            if block == "nasa_tlx":
-                totals = defaultdict(list)
-                for r in mine:
-                    totals[r["participant"]].append(float(r["value"]))
-                out.append(_numbers(name, "raw_tlx", [statistics.fmean(v) for v in totals.values()]))
+                given[r["participant"]][r["item"]] = r["value"]
+            per = defaultdict(list)  # measure -> each participant's score
+            for answers in given.values():
+                for measure, score in scores(block, answers).items():
+                    per[measure].append(score)
+            out.extend(_numbers(name, measure, values) for measure, values in per.items())
             continue
         for item in dict.fromkeys(r["item"] for r in mine):
             values = [r["value"] for r in mine if r["item"] == item]
