@@ -19,6 +19,7 @@ whose shutdown stops every session and closes the database) and `serve` returns 
 from __future__ import annotations
 
 import errno
+import logging
 import signal
 import socket
 import threading
@@ -65,7 +66,7 @@ def uvicorn_config(app, settings: Settings, **overrides):
     )
     options.update(overrides)
     config = uvicorn.Config(app, **options)
-    install_log_redaction()  # after Config, which (re)configures uvicorn's loggers
+    install_log_redaction(logging.getLogger("uvicorn.error").level)  # after Config, which sets uvicorn's loggers
     return config
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 import httpx
 from browser_support import free_port
 from study_path_helpers import EXP, PROTOCOLS, TOKEN, consent_fields, play_round, study_status, wait_for
+from websockets.sync.client import connect
 
 STUDY = "study_path"
 IDS = {  # distinctive, so that a stray copy anywhere is found
@@ -67,6 +68,8 @@ def test_a_withdrawn_participant_leaves_no_byte_in_the_data_folder_or_the_log(tm
             # The same request again with the token percent-encoded into other parameters, as a link may be:
             client.get("/api/health", params={"next": f"/s/{sid}?token={token}", "x": f"token%3D{token}"})
             client.get(f"/api/sessions/{sid}", headers={"Authorization": f"Bearer {token}"})
+            with connect(f"ws://127.0.0.1:{port}/s/{sid}/ws?token={token}", subprotocols=["viser-v1.1.1"]) as ws:
+                assert ws.recv(timeout=30)  # the relay passes the scene through: uvicorn logged the handshake
             for _ in range(2):
                 play_round(client, sid, token)
             wait_for(lambda: study_status(client, sid)["state"] == "finished", what="the session's end")
@@ -108,6 +111,7 @@ def test_a_withdrawn_participant_leaves_no_byte_in_the_data_folder_or_the_log(tm
 
     text = log.read_text()
     assert f"GET /study/{STUDY}/join?… HTTP/1.1" in text  # the access log was written, its query strings cut
+    assert f'"WebSocket /s/{sid}/ws?…" [accepted]' in text  # and uvicorn's websocket lines
     assert "withdrawn" in text  # and the studio's own lines
     leaks = {what: line for line in text.splitlines() for what, v in {**secrets, "experimenter token": TOKEN}.items()
              if v in line}  # fmt: skip
