@@ -6,11 +6,13 @@ Prolific ids, their completion code or any of their tokens. While their data is 
 
 from __future__ import annotations
 
+import io
 import os
 import signal
 import subprocess
 import sys
 import textwrap
+import zipfile
 from pathlib import Path
 
 import httpx
@@ -78,6 +80,10 @@ def test_a_withdrawn_participant_leaves_no_byte_in_the_data_folder_or_the_log(tm
             shown.append(client.get(f"/study/{STUDY}/complete").text)
             report = client.get("/api/studies/1/report", headers=EXP)  # a built report, with their episodes
             assert report.status_code == 200 and "P01" in report.text
+            for download in ("/api/studies/1/report.zip", "/api/studies/1/export/bids"):  # pseudonymous: P01 only
+                files = _unzipped(client.get(download, headers=EXP))
+                assert b"P01" in b"".join(files.values()), download
+                assert not [v for v in IDS.values() if v.encode() in b"".join(files.values())], download
 
             files = [p for p in data.rglob("*") if p.is_file()]
             names = {p.relative_to(data).parts[0] for p in files}
@@ -127,6 +133,12 @@ def _up(client: httpx.Client, proc: subprocess.Popen) -> bool:
         return client.get("/api/health").status_code == 200
     except httpx.TransportError:
         return False
+
+
+def _unzipped(response: httpx.Response) -> dict[str, bytes]:
+    assert response.status_code == 200, response.text
+    with zipfile.ZipFile(io.BytesIO(response.content)) as z:
+        return {name: z.read(name) for name in z.namelist()}
 
 
 def _all_bytes(folder: Path) -> bytes:
