@@ -29,7 +29,7 @@ from server.errors import (
 )
 from server.live.registry import SessionNotFoundError, SessionRegistry
 from server.redaction import without_paths
-from server.routes import study_path
+from server.routes import study_path, telemetry
 from server.routes.dashboard import router as dashboard_router
 from server.routes.dashboard_answers import router as dashboard_answers_router
 from server.routes.front import router as front_router
@@ -106,6 +106,7 @@ def create_app(
     _install_error_handlers(app, settings)
     app.include_router(api_router)
     app.include_router(viewer_router)
+    telemetry.install(app, settings)  # /s/{session}/telemetry: the participant's page reports its data quality
     app.include_router(review_router)
     study_path.install(app)  # /study/{study}/...: link, consent, instructions, session, completion
     app.include_router(dashboard_router)  # /dashboard and /api/studies
@@ -127,13 +128,10 @@ def _review_registry(sessions: SessionRegistry, settings: Settings):
     return ReviewRegistry(resolve)
 
 
-def _install_error_handlers(app: FastAPI, settings: Settings | None = None) -> None:
-    """The error handlers; with `settings`, error texts give paths relative to its data and protocol folders."""
-    roots = (settings.data_dir, settings.protocol_dir) if settings is not None else ()
-
+def _install_error_handlers(app: FastAPI, settings: Settings) -> None:
     def problem(status: int, detail, headers: dict[str, str] | None = None) -> JSONResponse:
         if isinstance(detail, str):  # what failed, not where the studio keeps its files
-            detail = without_paths(detail, *roots)
+            detail = without_paths(detail, settings.data_dir, settings.protocol_dir)
         return JSONResponse({"detail": detail}, status_code=status, headers=headers)
 
     @app.exception_handler(RequestValidationError)

@@ -200,6 +200,26 @@ class AnnotationIn(BaseModel):
     note: str = Field("", max_length=2000)
 
 
+# -- telemetry (server/routes/telemetry.py) -----------------------------------------------------------
+_Ms = Annotated[float, Field(ge=0, le=3_600_000, allow_inf_nan=False)]  # at most an hour a report [ms]
+
+
+class TelemetryIn(BaseModel):
+    """One report of the participant's live page: counts and times since its previous report."""
+
+    model_config = ConfigDict(extra="forbid")
+    load: str = Field(pattern=r"^[0-9a-f]{16,64}$")  # this page load's random id
+    seq: int = Field(ge=0, le=1_000_000)  # the load's report number
+    interval_ms: _Ms
+    inputs: int = Field(ge=0, le=1_000_000)
+    idle_ms: _Ms
+    hidden_ms: _Ms
+    rtt_ms: list[Annotated[float, Field(ge=0, le=60_000, allow_inf_nan=False)]] = Field(
+        default_factory=list, max_length=64
+    )
+    hidden: StrictBool = False
+
+
 def clean_errors(errors) -> list[dict]:
     """Validation errors without the offending input or its context: never echo what was sent (a NaN
     in the echo cannot be encoded as JSON, which turned FastAPI's default 422 into a 500)."""

@@ -41,6 +41,15 @@ class Settings(BaseSettings):
     open_studies: list[str] | None = None  # the protocols open to study links; None: every protocol offered
     slot_timeout_s: float = Field(1800.0, gt=0)  # a slot whose participant has not been seen this long is reclaimed
     study_requests_per_minute: int = Field(120, ge=1, le=100_000)  # from one client address, on the study pages
+    # Telemetry from the participant's live page (docs/studies.md "Telemetry"): reports and pings a minute
+    # per session, and the thresholds the dashboard and the report flag a participant at (None: no flag).
+    telemetry_reports_per_minute: int = Field(60, ge=1, le=10_000)
+    telemetry_pings_per_minute: int = Field(120, ge=1, le=10_000)
+    telemetry_rtt_p95_ms: float | None = Field(300.0, gt=0)
+    telemetry_hidden_fraction: float | None = Field(0.2, ge=0, le=1)
+    telemetry_min_fps: float | None = Field(10.0, ge=0)
+    telemetry_idle_fraction: float | None = Field(0.5, ge=0, le=1)
+    telemetry_min_inputs: int | None = Field(1, ge=0)
 
     @model_validator(mode="after")
     def _default_database(self) -> Settings:

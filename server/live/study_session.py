@@ -13,12 +13,17 @@ until stopped.
 
 A `paced` session holds each episode, its world just reset, until the participant presses "Start the
 round" (or `POST /api/sessions/{id}/ready`); the hold is in the participant source's `begin_episode`,
-before the Session re-anchors its clock, so the loop itself is unchanged.
+before the Session re-anchors its clock, so the loop itself is unchanged. While it waits the viewer
+refuses inputs and says so on screen (`server.viewer.scene_viewer.EARLY_INPUT_NOTICE`).
+
+The panel counts a round down: the seconds left before the phase's `timeout_s` (session time), shown in
+the status panel once the round runs and refreshed with it (4 Hz, so the number changes once a second).
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from typing import Any
 
@@ -29,6 +34,7 @@ from studies.run.study_records import FINAL, StudyPlan, StudyRecords
 log = logging.getLogger(__name__)
 
 FINISHED_LINGER = 600.0  # [s] the viewer stays up after the last episode, unless stopped earlier
+TELEMETRY_PENDING = 64  # reports held for the recording at most
 
 
 class _LiveLog(SessionLog):
@@ -69,6 +75,8 @@ class StudyLiveSession(LiveSession):
         self.results: list[dict[str, Any]] = []
         self._round_started = threading.Event()  # a paced session: the participant started the waiting round
         self._waiting = False
+        self._round_at: tuple[int, float] | None = None  # (schedule cursor, world time [s] its round began)
+        self._telemetry: list[dict[str, Any]] = []  # the page's reports, for the session thread to record
 
     # -- control (any thread) -------------------------------------------------------------------------
     def ready(self) -> bool:
@@ -77,6 +85,13 @@ class StudyLiveSession(LiveSession):
             return False
         self._round_started.set()
         return True
+
+    def note_telemetry(self, report: dict[str, Any]) -> None:
+        """A stored telemetry report of the participant's page (server/routes/telemetry.py): the session
+        thread, which owns the recording, writes it to /study/events (`telemetry`) at its next step."""
+        with self._lock:
+            if len(self._telemetry) < TELEMETRY_PENDING:  # a stalled thread: the rows have them anyway
+                self._telemetry.append(report)
 
     # -- the session thread ---------------------------------------------------------------------------
     def _make_world(self):
@@ -138,6 +153,25 @@ class StudyLiveSession(LiveSession):
         session.resume(self.plan.resume_at)
         self._publish()
 
+    def _on_tick(self, world, status: str) -> None:
+        session = self._session
+        if session is not None and (self._round_at is None or self._round_at[0] != session.cursor):
+            self._round_at = (session.cursor, world.time - world.config.control_dt)  # its first step's start
+        if self._telemetry:
+            with self._lock:
+                reports, self._telemetry = self._telemetry, []
+            for report in reports:
+                self._log.event(world.time, "telemetry", **report)
+        super()._on_tick(world, status)
+
+    def seconds_left(self) -> float | None:
+        """Seconds of session time before the running round's timeout; None when no round runs."""
+        session, at = self._session, self._round_at
+        if session is None or at is None or self._waiting or session.finished or at[0] != session.cursor:
+            return None
+        timeout = self.plan.schedule.episodes[session.cursor].timeout_s
+        return max(0.0, timeout - (self._snapshot.get("sim_time", 0.0) - at[1]))
+
     def _on_pause(self, status: str) -> None:
         self._mark(status)
         # the session's thread, which owns the recording: the state change goes on /log too
@@ -198,10 +232,16 @@ class StudyLiveSession(LiveSession):
         k, n, phase = self._round()
         t = self._snapshot.get("sim_time", 0.0)
         head = f"**{self.robot.capitalize()}** · {self.state} · {t:.1f} s\n\nRound {k} of {n} · {phase}"
+        left = self.seconds_left()
         if self.state == "running" and self._waiting:
-            words = "Press **Start the round** when you are ready."
+            timeout = self.plan.schedule.episodes[min(k, n) - 1].timeout_s
+            words = f"Press **Start the round** when you are ready. The round lasts up to {timeout:.0f} s."
         elif self.state == "running":
             words = f"The robot: {self.robot_status}" if self.robot_status else ""
+            if left is not None:
+                words = f"**Time left in this round: {math.ceil(left)} s**\n\n{words}"
+        elif self.state == "paused" and left is not None:
+            words = f"{STATE_WORDS['paused']} Time left in this round: {math.ceil(left)} s."
         else:
             words = STATE_WORDS.get(self.state, "")
         if self.state == "finished" and self.plan.finish_url:  # a participant who joined through a study link
@@ -226,6 +266,8 @@ class StudyLiveSession(LiveSession):
                 "phase": phase,
                 "paced": plan.paced,
                 "waiting_for_participant": self._waiting,
+                "round_seconds_left": None if (left := self.seconds_left()) is None else round(left, 2),
+                "early_inputs": getattr(self.viewer, "early_inputs", 0),  # refused before "Start the round"
                 "learner": plan.protocol.learner.kind,
                 "learner_state": self.learner_source,
                 "learner_status": self.robot_status,

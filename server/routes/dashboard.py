@@ -7,6 +7,7 @@ live sessions, and starting, pausing and stopping them, are the sessions API's (
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import io
 import shutil
@@ -162,6 +163,26 @@ def curves(request: Request, who: Experimenter, study_id: StudyId) -> list[dict[
             }
         )  # fmt: skip
     return out
+
+
+@router.get("/api/studies/{study_id}/telemetry")
+def telemetry(request: Request, who: Experimenter, study_id: StudyId) -> dict[str, Any]:
+    """Data quality per participant from their live page (server/routes/telemetry.py): the summary of
+    every report of theirs and the flags the studio's thresholds (`DYAD_TELEMETRY_*`) raise."""
+    from server.routes.telemetry import thresholds
+    from studies.report.telemetry import flags, summarise
+
+    db = _records(request).db
+    _study(request, study_id)
+    limits = thresholds(request.app.state.settings)
+    reports = db.telemetry_of_study(study_id)
+    out = []
+    for p in db.list_participants(study_id):
+        if p.id not in reports:
+            continue
+        summary = summarise(reports[p.id])
+        out.append({"participant_id": p.id, "code": p.code, **summary.to_dict(), "flags": flags(summary, limits)})
+    return {"thresholds": dataclasses.asdict(limits), "participants": out}
 
 
 @router.get("/api/studies/{study_id}/assignments")

@@ -54,9 +54,17 @@ def viser_client_html() -> str:
     return path.read_text(encoding="utf-8")
 
 
-def viewer_page(session_id: str) -> str:
+# A participant's page reports its data quality (server/routes/telemetry.py, web/static/study.js).
+_TELEMETRY = """<script src="/static/study/study.js"></script>
+<script>studyTelemetry(%s);</script>"""
+
+
+def viewer_page(session_id: str, telemetry: bool = False) -> str:
+    """viser's client page for a session; `telemetry`: with the participant's telemetry script."""
     html = viser_client_html()
     script = _POINT_AT_RELAY % json.dumps(f"/s/{session_id}/ws")
+    if telemetry:
+        script += _TELEMETRY % json.dumps(session_id)
     head = html.find("<head>")
     if head < 0:
         return script + html
@@ -112,6 +120,8 @@ def viser_message_type(data: bytes | None) -> str | None:
 
 class RelayCounts:
     """What one relayed connection carried: frames each way, and the watcher's frames dropped (by type)."""
+
+    __slots__ = ("to_viser", "to_browser", "dropped")
 
     def __init__(self) -> None:
         self.to_viser = self.to_browser = 0
@@ -186,7 +196,7 @@ async def relay(websocket: WebSocket, port: int, watch_only: bool = False, count
 router = APIRouter(include_in_schema=False)
 
 
-def _admit(conn, session_id: str):
+def admit(conn, session_id: str):
     """(who, the session entry) if the connection's token may watch it: experimenter or its own participant."""
     from server.auth import Authenticator, presented_token
 
@@ -196,13 +206,18 @@ def _admit(conn, session_id: str):
     return who, entry
 
 
+def participant_frames(app, session_id: str) -> int:
+    """Viser frames the relay has sent the session's participant, over all their connections (telemetry)."""
+    return sum(c.to_browser for c in getattr(app.state, "participant_relays", {}).get(session_id, ()))
+
+
 @router.get("/s/{session_id}", response_class=HTMLResponse)
 def viewer(request: Request, session_id: str):
     """The participant's (or a watching experimenter's) 3D view of a live session."""
-    _, entry = _admit(request, session_id)
+    who, entry = admit(request, session_id)
     if not entry.live.alive:
         return HTMLResponse(_ENDED, status_code=410, headers=_PAGE_HEADERS)
-    return HTMLResponse(viewer_page(session_id), headers=_PAGE_HEADERS)
+    return HTMLResponse(viewer_page(session_id, telemetry=who.role == "participant"), headers=_PAGE_HEADERS)
 
 
 @router.websocket("/s/{session_id}/ws")
@@ -211,7 +226,7 @@ async def viewer_socket(websocket: WebSocket, session_id: str):
     from server.live.registry import SessionNotFoundError
 
     try:
-        who, entry = _admit(websocket, session_id)
+        who, entry = admit(websocket, session_id)
     except AuthError as exc:
         return await deny(websocket, exc.status, exc.detail)
     except SessionNotFoundError as exc:
@@ -223,6 +238,9 @@ async def viewer_socket(websocket: WebSocket, session_id: str):
         return await deny(websocket, 410, f"session {session_id} has ended")
     counts = RelayCounts()
     watch_only = who.role != "participant"  # experimenters watch; only the participant drives
+    relays = getattr(websocket.app.state, "participant_relays", None)  # server/routes/telemetry.py's
+    if not watch_only and relays is not None:  # the participant's frames, for their telemetry: a few ints a connection
+        relays.setdefault(session_id, []).append(counts)
     await relay(websocket, port, watch_only=watch_only, counts=counts)
     if counts.dropped:
         log.info("viewer relay, session %s: dropped the watcher's %s", session_id, counts.dropped)

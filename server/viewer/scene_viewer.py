@@ -6,7 +6,9 @@ below the floor (the absent avatar, the hidden card) are drawn at scale 0. Shado
 map are off: software WebGL renders them at 0.4 fps (platform-notes).
 
 Every viser callback is `async def` and only calls `submit(event)`: the session thread alone owns the
-world. The server binds 127.0.0.1; participants reach it only through the app's token-checked relay.
+world. While a paced round waits for "Start the round" (`show_ready(True)`) the scene is frozen: what the
+participant does then is not submitted but said on screen (`EARLY_INPUT_NOTICE`); letting go still is.
+The server binds 127.0.0.1; participants reach it only through the app's token-checked relay.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from server.live.input_queue import LETTING_GO  # pass even before a round starts, as the queue keeps them
 from server.viewer.drag_plane import along_table
 from server.viewer.scene_batches import BatchPoser, GeomBatch, batch_geoms, stack_poses
 from sim.geometry import GeomSpec, Pose
@@ -27,6 +30,10 @@ from sim.inputs import Drag, Grab, HideCard, HumanInput, Presence, Press, Releas
 
 HIDDEN_BELOW = -5.0  # [m]: bodies parked lower than this are not drawn
 CARD_SECONDS = 3.0  # how long "Show white card" holds the card up [s]
+EARLY_INPUT_NOTICE = (
+    "**The round has not started: press Start the round first.** What you just did was not applied; "
+    "the robot and the objects stay where they are until you start the round."
+)
 
 
 @dataclass(frozen=True)
@@ -102,7 +109,10 @@ class SceneViewer:
         import viser
 
         self.scene = scene
-        self._submit = submit
+        self._forward = submit
+        self._waiting = False  # a paced round waits for "Start the round": inputs are refused and said so
+        self.early_inputs = 0  # inputs refused that way (status)
+        self._notice = None
         self._instructions = instructions.strip()
         self._on_ready = on_ready
         self._ready = None
@@ -226,6 +236,9 @@ class SceneViewer:
             async def _(event) -> None:
                 self._on_ready()
 
+            self._notice = gui.add_markdown(EARLY_INPUT_NOTICE, visible=False)
+            self.controls["early_input_notice"] = self._notice
+
         if self._instructions:
             with gui.add_folder("Instructions"):
                 gui.add_markdown(self._instructions)
@@ -276,11 +289,25 @@ class SceneViewer:
             self._submit(HideCard())
 
     def show_ready(self, visible: bool) -> None:
-        """Show or hide the "Start the round" button (a viewer made with `on_ready`)."""
+        """Show or hide the "Start the round" button (a viewer made with `on_ready`); while it shows, the
+        round has not started and inputs other than letting go are refused, with `EARLY_INPUT_NOTICE`."""
         if self._ready is not None:
             with self._lock:
+                self._waiting = visible
                 if self._ready.visible != visible:
                     self._ready.visible = visible
+                if not visible and self._notice is not None and self._notice.visible:
+                    self._notice.visible = False
+
+    def _submit(self, event: HumanInput) -> None:
+        """Forward a participant's input, unless the round has not started (then say so on screen)."""
+        if self._waiting and not isinstance(event, LETTING_GO):
+            self.early_inputs += 1
+            if self._notice is not None and not self._notice.visible:
+                with self._lock:
+                    self._notice.visible = True
+            return
+        self._forward(event)
 
     def show_presence(self, present: bool) -> None:
         """Keep "I'm at the table" ticked as the world has it (a protocol phase can seat or remove the person)."""
@@ -301,6 +328,9 @@ class SceneViewer:
         With Shift (`along_table`) the target follows the pointer over the level plane of the grab point."""
         if event.phase == "start":
             if self._dragging is not None or event.instance_index is None:
+                return
+            if self._waiting:  # the round has not started: this drag is refused (and said so) to its end
+                self._submit(Grab(bodies[event.instance_index], tuple(event.start_position), self._drag_target(event)))
                 return
             self._dragging = event.client_id
             point = tuple(event.start_position)

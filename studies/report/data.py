@@ -56,6 +56,7 @@ class StudyData:
     summary: dict[str, Any] | None  # summary.json of a run folder, if it is this study's
     pilots_left_out: int = 0  # the experimenter's own sessions, not in `sessions` (include_pilots to have them)
     answers: list = field(default_factory=list)  # (participant, questionnaire answers row) pairs, answers.csv
+    telemetry: dict = field(default_factory=dict)  # participant code -> their TelemetryReport rows (data quality)
 
     @property
     def learner(self) -> str:
@@ -164,10 +165,13 @@ def load_study(source: str | Path, study: str | int | None = None, include_pilot
                 _read_recording(data)
             sessions.append(data)
         answers = db.study_answers(row.id)
+        telemetry = {participants[pid].code: rows for pid, rows in db.telemetry_of_study(row.id).items()
+                     if include_pilots or participants[pid].role != PILOT}  # fmt: skip
     finally:
         db.close()
     latest = row.id == max(r.id for r in studies)
-    return StudyData(source, row, sessions, _summary_of(source, row) if latest else None, pilots, answers)
+    summary = _summary_of(source, row) if latest else None
+    return StudyData(source, row, sessions, summary, pilots, answers, telemetry)
 
 
 def _summary_of(source: Path, study: Study) -> dict[str, Any] | None:

@@ -48,6 +48,7 @@ from studies.storage.models import (
     utc_now,
 )
 from studies.storage.private_files import DIR_MODE, FILE_MODE, private_file
+from studies.storage.telemetry import TelemetryMethods
 
 log = logging.getLogger(__name__)
 
@@ -134,7 +135,7 @@ def open_database(url: str) -> Database:
     return database
 
 
-class Database(EnrollmentMethods, AnswerMethods):
+class Database(EnrollmentMethods, AnswerMethods, TelemetryMethods):
     """A study database: an engine and the repository methods the studio needs."""
 
     def __init__(self, engine: Engine) -> None:

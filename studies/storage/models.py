@@ -234,3 +234,23 @@ class QuestionnaireAnswers(Base):
     updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)
     completed_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
 
+
+class TelemetryReport(Base):
+    """What one page load of a participant's live session page measured over one interval (telemetry):
+    counts and durations since the page's previous report, and its round-trip samples."""
+
+    __tablename__ = "telemetry_reports"
+    __table_args__ = (UniqueConstraint("session_id", "load_id", "seq"),)  # a report sent twice is stored once
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    session_id: Mapped[int] = mapped_column(ForeignKey("sessions.id", ondelete="CASCADE"), index=True)
+    load_id: Mapped[str] = mapped_column(String(64))  # one page load of the session page (a reload: a new one)
+    seq: Mapped[int] = mapped_column()  # the load's report number, from 0
+    interval_ms: Mapped[float] = mapped_column(Float)  # the page's time this report covers [ms]
+    frames: Mapped[int] = mapped_column()  # scene (viser websocket) messages received
+    inputs: Mapped[int] = mapped_column()  # pointer presses, key presses, wheel turns
+    idle_ms: Mapped[float] = mapped_column(Float)  # visible, and no input for IDLE_AFTER_MS or more [ms]
+    hidden_ms: Mapped[float] = mapped_column(Float)  # the tab hidden (document.visibilityState) [ms]
+    rtt_ms: Mapped[list[float]] = mapped_column(JSON, default=list)  # ping round trips [ms]
+    hidden: Mapped[bool] = mapped_column(Boolean, default=False)  # hidden when sent
+    received_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)

@@ -117,6 +117,7 @@ async function refreshStudy() {
   const [curves, people, decisions] = await Promise.all([json("/api/studies/" + id + "/curves"),
     json("/api/studies/" + id + "/participants"), json("/api/studies/" + id + "/assignments")]);
   drawCurves(curves);
+  refreshTelemetry(id).catch(fail);
   $("participants").querySelector("tbody").replaceChildren(...people.map((p) => el("tr", {},
     el("td", {}, p.code, p.pilot ? " " : "", p.pilot ? el("span", { class: "pill pilot",
       title: "the experimenter's own session: no slot, no completion code, left out of reports" }, "pilot") : ""),
@@ -134,6 +135,32 @@ async function refreshStudy() {
   $("assignments").replaceChildren(...decisions.slice(-8).reverse().map((d) => el("div", {},
     d.at.slice(11, 19) + " · " + d.kind + (d.slot != null ? " slot " + d.slot : "") + (d.reason ? " · " + d.reason : "")
     + (d.group ? " · group " + d.group : ""))));
+}
+
+// Data quality per participant (GET /api/studies/{id}/telemetry): a table after the participants', made here.
+function telemetryTable() {
+  let table = $("telemetry");
+  if (table) return table;
+  const head = ["code", "round trip p50 / p95", "frames / s", "inputs / min", "idle", "tab hidden", "reloads", "flags"];
+  table = el("table", { id: "telemetry" }, el("thead", {}, el("tr", {}, ...head.map((h) => el("th", {}, h)))), el("tbody", {}));
+  $("participants").after(el("h3", { id: "telemetry-title" }, "Data quality (telemetry of the participant's page)"),
+    el("p", { class: "small", id: "telemetry-thresholds" }), table);
+  return table;
+}
+
+async function refreshTelemetry(id) {
+  const data = await json("/api/studies/" + id + "/telemetry");
+  const t = data.thresholds, table = telemetryTable();
+  const pct = (f) => Math.round(100 * f) + " %";
+  $("telemetry-thresholds").textContent = "Flags: round trip p95 > " + t.rtt_p95_ms + " ms, tab hidden > " + pct(t.hidden_fraction)
+    + ", idle > " + pct(t.idle_fraction) + " of the visible time, < " + t.min_fps + " frames / s, < " + t.min_inputs + " input (DYAD_TELEMETRY_*).";
+  const ms = (v) => v == null ? "—" : v + " ms";
+  table.querySelector("tbody").replaceChildren(...data.participants.map((p) => el("tr", { "data-code": p.code, class: p.flags.length ? "flagged" : "" },
+    el("td", {}, p.code), el("td", {}, ms(p.rtt_p50_ms) + " / " + ms(p.rtt_p95_ms)),
+    el("td", {}, p.frames_per_s == null ? "—" : p.frames_per_s), el("td", {}, p.inputs_per_min),
+    el("td", {}, p.idle_s + " s"), el("td", { class: "hidden-time" }, p.hidden_s + " s (" + pct(p.hidden_fraction) + ")"),
+    el("td", {}, p.reloads),
+    el("td", { class: "flags" }, ...(p.flags.length ? p.flags.map((f) => el("span", { class: "pill flag" }, f)) : ["ok"])))));
 }
 
 async function withdraw(id, p) {
