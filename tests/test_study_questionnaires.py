@@ -57,6 +57,9 @@ def test_a_participant_answers_before_and_after_the_session_then_gets_the_study_
     r = client.post(url, json={"answers": {"age": 31}, "final": True})
     assert r.status_code == 422 and set(r.json()["errors"]) == {"robots_before", "expect"}  # the required ones
     assert client.post(url, json={"answers": {"nope": 1}, "final": False}).status_code == 422
+    for body in (b'{"answers": {"age": NaN}, "final": true}', b'{"answers": {"age": {"x": 1}}}', b'{"final": 1}'):
+        r = client.post(url, content=body, headers={"Content-Type": "application/json"})
+        assert r.status_code == 422 and "NaN" not in r.text, (body, r.text)  # refused, never a 500
     r = client.post(url, json={"answers": ABOUT, "final": True})
     assert r.status_code == 200 and r.json()["next"] == f"/study/{STUDY}/instructions", r.text
     assert client.post(url, json={"answers": ABOUT, "final": True}).status_code == 409  # answered already

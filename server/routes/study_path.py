@@ -258,7 +258,7 @@ def _study_title(request: Request) -> str:
     studies = getattr(request.app.state, "study_participants", None)
     try:
         return studies.study(name).plan.protocol.title if studies is not None else ""
-    except Exception:  # noqa: BLE001 (an error page must not fail: no such study, no data folder, a bad file)
+    except Exception:  # an error page must not fail: no such study, no data folder, a bad protocol file
         return ""
 
 

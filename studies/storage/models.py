@@ -21,7 +21,8 @@ from sqlalchemy import (
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 SCHEMA_VERSION = 3  # 2: annotations (review) and enrollments (participants who joined through a study link);
-# 3: the platform's identifiers (Prolific ids) moved out of `participants` into `platform_ids`
+# 3: the platform's identifiers (Prolific ids) moved out of `participants` into `platform_ids`, and the
+# questionnaires' answers (`questionnaire_answers`, a new table that `create_all` adds)
 PILOT = "pilot"  # an experimenter's own session of a schedule slot (studies/run/study_records.py): never in the data
 PARTICIPANT_ROLES = ("training", "test", PILOT)  # a string column: `pilot` needed no schema change
 PARTICIPANT_STATUSES = ("enrolled", "consented", "active", "completed", "withdrawn")
