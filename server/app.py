@@ -128,10 +128,13 @@ def _review_registry(sessions: SessionRegistry, settings: Settings):
     return ReviewRegistry(resolve)
 
 
-def _install_error_handlers(app: FastAPI, settings: Settings) -> None:
+def _install_error_handlers(app: FastAPI, settings: Settings | None = None) -> None:
+    """The error handlers; with `settings`, error texts give paths relative to its data and protocol folders."""
+    roots = (settings.data_dir, settings.protocol_dir) if settings is not None else ()
+
     def problem(status: int, detail, headers: dict[str, str] | None = None) -> JSONResponse:
         if isinstance(detail, str):  # what failed, not where the studio keeps its files
-            detail = without_paths(detail, settings.data_dir, settings.protocol_dir)
+            detail = without_paths(detail, *roots)
         return JSONResponse({"detail": detail}, status_code=status, headers=headers)
 
     @app.exception_handler(RequestValidationError)
