@@ -83,6 +83,9 @@ def test_a_participant_answers_before_and_after_the_session_then_gets_the_study_
         client.post(f"/study/{STUDY}/questionnaire/godspeed", json={"answers": godspeed, "final": True}).json()["next"]
         == f"/study/{STUDY}/questionnaire"
     )
+    client.cookies.clear()  # back from another browser with their own link: to the next block due
+    r = client.get(f"/study/{STUDY}/join", params={"PROLIFIC_PID": PID, **IDS}, follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == f"/study/{STUDY}/questionnaire", r.text
     page = client.get(f"/study/{STUDY}/questionnaire").text
     assert "How hurried or rushed was the pace of the task?" in page and "Hart &amp; Staveland" in page
     assert client.post(f"/study/{STUDY}/questionnaire/workload", json={"answers": {**tlx, "effort": 7},

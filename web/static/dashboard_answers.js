@@ -10,6 +10,7 @@ async function refreshAnswers() {
   if (studyId === null) return;
   const answers = await json("/api/studies/" + studyId + "/answers");
   $("answers-none").hidden = answers.length > 0;
+  $("answers").hidden = answers.length === 0;  // no empty table for a study that asks nothing
   $("answers").querySelector("tbody").replaceChildren(...answers.map((a) => el("tr",
     { "data-code": a.participant, "data-questionnaire": a.questionnaire },
     el("td", {}, a.participant), el("td", {}, a.questionnaire + (a.block ? " (" + a.block + ")" : "")),
