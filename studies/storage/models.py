@@ -219,6 +219,7 @@ class Annotation(Base):
     note: Mapped[str] = mapped_column(Text, default="")
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utc_now)
 
+
 class QuestionnaireAnswers(Base):
     """A participant's answers to one questionnaire block of the protocol ([[questionnaires]]): item id ->
     value, saved as they answer (`complete` once the block was submitted with every required item)."""
