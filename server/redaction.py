@@ -82,6 +82,12 @@ class RedactSecrets(logging.Filter):
             record.args = tuple(redact(a) if isinstance(a, str) else a for a in record.args)
             record.msg = redact(str(record.msg))
         else:
+            colored = record.__dict__.get("color_message")  # uvicorn's coloured copy, used on a terminal
+            if isinstance(colored, str):
+                try:
+                    record.color_message = redact(colored % record.args if record.args else colored)
+                except (TypeError, ValueError):
+                    record.color_message = None
             record.msg, record.args = redact(record.getMessage()), None
         if record.exc_info:
             record.exc_text = redact(logging.Formatter().formatException(record.exc_info))

@@ -85,6 +85,18 @@ def test_the_filter_redacts_access_log_arguments_and_the_apps_formatted_lines():
     assert "Traceback" in out.getvalue() and SECRET not in out.getvalue()
 
 
+def test_uvicorn_coloured_lines_are_redacted_too():
+    """On a terminal uvicorn formats `color_message` with the record's arguments instead of `msg`."""
+    from uvicorn.logging import DefaultFormatter
+
+    record = logging.LogRecord("uvicorn.error", logging.INFO, __file__, 1, '%s - "WebSocket %s" [accepted]',
+                               ("127.0.0.1:5", f"/s/a/ws?token={SECRET}"), None)  # fmt: skip
+    record.color_message = '%s - "WebSocket %s" [\x1b[32maccepted\x1b[0m]'
+    RedactSecrets().filter(record)
+    line = DefaultFormatter("%(levelprefix)s %(message)s", use_colors=True).format(record)
+    assert SECRET not in line and '"WebSocket /s/a/ws?…"' in line
+
+
 def test_install_gives_the_studios_loggers_a_redacting_handler(capsys):
     logger = logging.getLogger("server")
     before, level = list(logger.handlers), logger.level
