@@ -17,7 +17,17 @@ from pathlib import Path
 
 import httpx
 from browser_support import free_port
-from study_path_helpers import EXP, PROTOCOLS, TOKEN, consent_fields, play_round, study_status, wait_for
+from study_path_helpers import (
+    EXP,
+    PROTOCOLS,
+    TOKEN,
+    consent_fields,
+    join_and_consent,
+    play_round,
+    studio,
+    study_status,
+    wait_for,
+)
 from websockets.sync.client import connect
 
 STUDY = "study_path"
@@ -125,6 +135,19 @@ def test_a_withdrawn_participant_leaves_no_byte_in_the_data_folder_or_the_log(tm
     left = _holding(data, secrets)
     assert not left, f"in the data folder after the studio stopped: {left}"
     assert not [t for t in shown if str(tmp_path) in t], "an absolute path was shown to the participant"
+
+
+def test_an_experimenters_delete_erases_as_a_withdrawal_does(tmp_path):
+    """DELETE /api/studies/{id}/participants/{p} from the dashboard: the same erasure, the WAL emptied."""
+    ids = {k: v.replace("ZZ", "YY") for k, v in IDS.items()}
+    with studio(tmp_path, 8990) as client:
+        join_and_consent(client, STUDY, pid=ids["PROLIFIC_PID"], STUDY_ID=ids["STUDY_ID"], SESSION_ID=ids["SESSION_ID"])
+        (person,) = client.get("/api/studies/1/participants", headers=EXP).json()
+        assert person["prolific_pid"] == ids["PROLIFIC_PID"]  # the experimenter sees it, until the delete
+        assert all(v.encode() in _all_bytes(tmp_path) for v in ids.values())
+        r = client.delete(f"/api/studies/1/participants/{person['id']}", headers=EXP)
+        assert r.status_code == 200, r.text
+        assert not _holding(tmp_path, ids) and (tmp_path / "dyad.db-wal").stat().st_size == 0
 
 
 def _up(client: httpx.Client, proc: subprocess.Popen) -> bool:
