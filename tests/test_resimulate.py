@@ -121,7 +121,7 @@ def test_a_live_studio_session_re_simulates_exactly(tmp_path):
         sid, part = r.json()["id"], {"Authorization": f"Bearer {r.json()['participant_token']}"}
         live = app.state.registry.get(sid).live
         deadline = time.monotonic() + 10
-        while "red_can" not in live.body_positions():
+        while live.body_positions().get("red_can", [1.0])[0] > 0.5:  # the round's reset put it on the pick-up place
             assert time.monotonic() < deadline, "the session did not start"
             time.sleep(0.05)
         can = np.array(live.body_positions()["red_can"])
