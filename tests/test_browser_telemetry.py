@@ -113,6 +113,7 @@ def test_a_drag_before_the_round_is_said_on_screen_then_the_round_counts_down(vi
     drag(page, pixel(wrist), [pixel(wrist + [0.0, 0.12, 0.0])], steps=10)
     page.mouse.up()
     page.get_by_text("The round has not started: press Start the round first.").wait_for(timeout=20_000)
+    page.screenshot(path=str(SHOTS / "live_not_started.png"))
     assert live.status()["study"]["early_inputs"] >= 1 and live.status()["held"] == [] and len(live.inputs) == 0
     assert np.linalg.norm(np.array(live.body_positions()["katana_link5"]) - wrist) < 0.01
 
@@ -155,6 +156,10 @@ def test_the_pages_telemetry_records_a_hidden_tab_and_the_dashboard_flags_it(vie
         reports = rows()
         assert sum(r.inputs for r in reports) >= 2  # the drag's press and the button's click
         assert sum(r.frames for r in reports) > 0 and len({r.load_id for r in reports}) == 1
+
+        # A reload is a second page load of the session page: its reports come with a new load id.
+        assert page.reload().status == 200
+        wait_for(lambda: len({r.load_id for r in rows()}) == 2, timeout=30, what="the reloaded page's report")
     finally:
         db.close()
 
@@ -168,6 +173,7 @@ def test_the_pages_telemetry_records_a_hidden_tab_and_the_dashboard_flags_it(vie
         row.wait_for(timeout=30_000)
         hidden_cell = row.locator("td.hidden-time").inner_text()
         assert float(hidden_cell.split(" s")[0]) >= 3.0
+        assert row.locator("td").nth(6).inner_text() == "1"  # reloads
         board.locator("#telemetry .flag", has_text="tab hidden").wait_for(timeout=10_000)
         board.locator("#telemetry").scroll_into_view_if_needed()
         board.screenshot(path=str(SHOTS / "dashboard_telemetry.png"), full_page=True)
