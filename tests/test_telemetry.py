@@ -98,6 +98,10 @@ def test_only_the_sessions_participant_pings_and_reports(studio):
     page = studio.client.get(f"/s/{studio.sid}", headers=studio.part).text
     watching = studio.client.get(f"/s/{studio.sid}", headers=EXP).text
     assert "studyTelemetry(" in page and "studyTelemetry(" not in watching
+    free = studio.client.post("/api/sessions", json={"scenario": "katana_pick_place"}, headers=EXP).json()
+    free_page = studio.client.get(f"/s/{free['id']}", headers={"Authorization": f"Bearer {free['participant_token']}"})
+    assert free_page.status_code == 200 and "studyTelemetry(" not in free_page.text  # free play records nothing
+    studio.client.post(f"/api/sessions/{free['id']}/stop", headers=EXP)
 
 
 def test_bad_reports_get_4xx_and_store_nothing(studio):

@@ -217,7 +217,9 @@ def viewer(request: Request, session_id: str):
     who, entry = admit(request, session_id)
     if not entry.live.alive:
         return HTMLResponse(_ENDED, status_code=410, headers=_PAGE_HEADERS)
-    return HTMLResponse(viewer_page(session_id, telemetry=who.role == "participant"), headers=_PAGE_HEADERS)
+    recorded = getattr(entry.live, "record", None) is not None  # a study session (free play records nothing)
+    page = viewer_page(session_id, telemetry=who.role == "participant" and recorded)
+    return HTMLResponse(page, headers=_PAGE_HEADERS)
 
 
 @router.websocket("/s/{session_id}/ws")
