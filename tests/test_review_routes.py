@@ -25,8 +25,8 @@ CODES = ("hesitation", "pointing", "help")
 def studio(tmp_path_factory):
     data = tmp_path_factory.mktemp("data")
     run_protocol("demo", 0, data, participants=1, progress=False)  # session 1 of data/dyad.db
-    protocols = data / "protocols"  # the lab's own copy of demo, with review codes
-    protocols.mkdir()
+    protocols = data / "protocols"  # the lab's own copy of demo, with review codes (over the run's kept copy)
+    protocols.mkdir(exist_ok=True)
     text = list_protocols()["demo"].read_text()
     (protocols / "demo.toml").write_text(text + f"\n[review]\ncodes = {list(CODES)!r}\n".replace("'", '"'))
     # Session 2: a recording torn mid-file, its session left `running`, as a crash of the studio leaves them.
