@@ -95,7 +95,8 @@ def test_markers_and_the_learner_panel_follow_the_recorded_events(demo):
         starts = [m.t for m in index.markers if m.kind == "episode_start"]
         assert starts == [e.t for e in events if e.data["event"] == "episode_start"]
         assert [m.t for m in index.markers if m.kind == "card"] == cards
-        assert [m.kind for m in index.markers].count("hand-over") >= 1  # the helper carries the can
+        # the demo's rounds: a start, the card, an end (hand-overs and grabs: test_markers_name_...)
+        assert [m.kind for m in index.markers] == ["episode_start", "card", "episode_end"] * 2
         before = viewer.panels.learner.content
         t = viewer.next_marker("card")
         assert t == cards[0] and viewer.t == cards[0]
@@ -178,12 +179,21 @@ def test_a_file_that_is_not_a_finished_recording_is_refused_with_a_clear_error(t
         TimelineIndex.open(bad)
 
 
-def test_a_file_without_message_indexes_is_indexed_by_walking_its_chunks(demo, tmp_path):
+@pytest.fixture(scope="module")
+def teaching(tmp_path_factory) -> Path:
+    """A kinesthetic teaching session: the person's hand drags the arm (hundreds of drags)."""
+    out = tmp_path_factory.mktemp("teaching")
+    run_protocol(str(Path(__file__).parent / "protocols" / "export_teach.toml"), 1, out, progress=False)
+    (path,) = sorted(out.glob("*.mcap"))
+    return path
+
+
+def test_a_file_without_message_indexes_is_indexed_by_walking_its_chunks(teaching, tmp_path):
     from mcap.reader import make_reader
     from mcap.writer import CompressionType, IndexType, Writer
 
     bare = tmp_path / "no_message_index.mcap"
-    with open(demo, "rb") as src, open(bare, "wb") as out:
+    with open(teaching, "rb") as src, open(bare, "wb") as out:
         reader = make_reader(src)
         summary = reader.get_summary()
         writer = Writer(out, compression=CompressionType.ZSTD, index_types=IndexType.CHUNK)
@@ -196,7 +206,7 @@ def test_a_file_without_message_indexes_is_indexed_by_walking_its_chunks(demo, t
         for _, channel, message in reader.iter_messages(log_time_order=False):
             writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
         writer.finish()
-    with TimelineIndex.open(demo) as a, TimelineIndex.open(bare) as b:
+    with TimelineIndex.open(teaching) as a, TimelineIndex.open(bare) as b:
         assert not any(c.message_index_offsets for c in b._file.chunk_indexes)
         assert b.markers == a.markers and [d.data for d in b.decisions] == [d.data for d in a.decisions]
         for t in (0.0, 1.0, a.end):
