@@ -73,8 +73,10 @@ def studio(tmp_path_factory):
     folder = tmp_path_factory.mktemp("studio")
     (folder / "protocols").mkdir()
     (folder / "protocols" / "telemetry_test.toml").write_text(PROTOCOL)
+    # the frame-rate flag off (no viewer connects here): the report must follow the studio's settings
     settings = Settings(experimenter_token=TOKEN, data_dir=folder, protocol_dir=folder / "protocols",
-                        viser_port_start=0, telemetry_reports_per_minute=REPORTS_PER_MINUTE)  # fmt: skip
+                        viser_port_start=0, telemetry_reports_per_minute=REPORTS_PER_MINUTE,
+                        telemetry_min_fps=None)  # fmt: skip
     app = create_app(settings)
     with TestClient(app) as client:
         r = client.post("/api/sessions", json={"protocol": "telemetry_test", "start": True}, headers=EXP)
@@ -153,6 +155,7 @@ def test_a_report_is_stored_once_recorded_and_a_flood_gets_429(studio):
     assert p01["code"].startswith("P01") and p01["reports"] == len(rows) and p01["reloads"] == 0
     assert p01["rtt_p50_ms"] == 5.0 and p01["hidden_fraction"] == 0.0 and p01["inputs_per_min"] == 36.0
     assert data["thresholds"]["rtt_p95_ms"] == 300.0 and not any("round trip" in f for f in p01["flags"])
+    assert not any("frames" in f for f in p01["flags"])  # the studio's frame-rate flag is off
     assert studio.client.get(f"/api/studies/{study}/telemetry").status_code == 401
 
     # The session's recording has the reports as telemetry study events once it is stopped.
@@ -167,7 +170,8 @@ def test_a_report_is_stored_once_recorded_and_a_flood_gets_429(studio):
     r = studio.client.get(f"/api/studies/{study}/report?include_pilots=true", headers=EXP)
     assert r.status_code == 200, r.text
     table = r.text.split('<table id="telemetry">', 1)[1].split("</table>", 1)[0]
-    assert "<td>P01-pilot1</td>" in table and "few frames: 0 per s" in table  # no viewer was connected here
+    # no viewer was connected here, but the studio's settings turned that flag off: the report follows them
+    assert "<td>P01-pilot1</td>" in table and "few frames" not in table
     assert '<table id="telemetry">' not in studio.client.get(f"/api/studies/{study}/report", headers=EXP).text
 
 

@@ -8,7 +8,6 @@ live sessions, and starting, pausing and stopping them, are the sessions API's (
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import io
 import shutil
 import tempfile
@@ -228,12 +227,12 @@ def _build_report(request: Request, study_id: int, include_pilots: bool = False)
         raise StudyPathError(503, f"report not available: this studio has no report builder ({exc})") from exc
     records = _records(request)
     out = records.data_dir / "reports" / (f"study{study_id}" + ("-with-pilots" if include_pilots else ""))
-    parameters = inspect.signature(build_report).parameters
-    if "include_pilots" in parameters:
-        return FilePath(build_report(records.data_dir, out, study=study_id, include_pilots=include_pilots))
-    if "study" in parameters:
-        return FilePath(build_report(records.data_dir, out, study=study_id))
-    return FilePath(build_report(records.data_dir, out))
+    from server.routes.telemetry import thresholds
+
+    limits = thresholds(request.app.state.settings)  # the flags the dashboard shows, in the report too
+    return FilePath(
+        build_report(records.data_dir, out, study=study_id, include_pilots=include_pilots, telemetry=limits)
+    )
 
 
 @router.get("/api/studies/{study_id}/report", response_class=FileResponse)

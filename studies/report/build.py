@@ -20,6 +20,7 @@ from studies.report.figures import FORMATS, group_comparison, reward_per_episode
 from studies.report.html import render
 from studies.report.learner_figures import decision_boundary, map_potentials, recruited_states
 from studies.report.tables import EPISODE_COLUMNS, SESSION_COLUMNS, episode_rows, session_rows, write_csv
+from studies.report.telemetry import TelemetryThresholds
 from studies.storage.private_files import make_tree_private
 
 __all__ = ["ReportError", "build_report", "default_out", "draw_figures"]
@@ -59,12 +60,19 @@ def draw_figures(
 
 
 def build_report(
-    source: Path, out: Path, *, study: str | int | None = None, fmt: str = "png", include_pilots: bool = False
+    source: Path,
+    out: Path,
+    *,
+    study: str | int | None = None,
+    fmt: str = "png",
+    include_pilots: bool = False,
+    telemetry: TelemetryThresholds | None = None,
 ) -> Path:
     """Build the report of one study of `source` into `out`; returns the path of report.html.
 
     `study` is a study id or name (default: the folder's latest study); `fmt` is "png" or "svg". The
-    experimenter's own sessions (pilots) are left out unless `include_pilots`.
+    experimenter's own sessions (pilots) are left out unless `include_pilots`. `telemetry`: the data-quality
+    flags' thresholds (default: TelemetryThresholds(); the studio passes its own settings').
     Raises ReportError for a folder without a database, an unknown study or one with no episode.
     """
     if fmt not in FORMATS:
@@ -90,7 +98,7 @@ def build_report(
     chances = study_chances(data)
     figures = draw_figures(data, rows, figures_dir, fmt, chances)
     page = out / "report.html"
-    page.write_text(render(data, rows, sessions, figures, out, SESSION_COLUMNS, chances))
+    page.write_text(render(data, rows, sessions, figures, out, SESSION_COLUMNS, chances, telemetry))
     make_tree_private(out)  # people's data: folders 0700, files 0600
     return page
 

@@ -16,6 +16,7 @@ from studies.report.chance import Chance
 from studies.report.data import StudyData
 from studies.report.stats import rate_of
 from studies.report.telemetry import TABLE as TELEMETRY_TABLE
+from studies.report.telemetry import TelemetryThresholds
 from studies.report.telemetry import table_rows as telemetry_rows
 
 MIME = {".png": "image/png", ".svg": "image/svg+xml"}
@@ -131,6 +132,7 @@ def render(
     base: Path,
     session_columns: tuple[str, ...],
     chances: dict[str, Chance],
+    telemetry: TelemetryThresholds | None = None,
 ) -> str:
     s = study.study
     info = [
@@ -150,5 +152,5 @@ def render(
         key_results=key_results(study.summary), figures=[figure(path, caption, base) for path, caption in figures],
         sessions=sessions, session_columns=session_columns, episodes=episodes, episode_columns=EPISODE_TABLE,
         answers=answer_summary(answer_rows(s, study.answers)), answer_columns=SUMMARY_COLUMNS,
-        telemetry=telemetry_rows(study.telemetry), telemetry_columns=TELEMETRY_TABLE,
+        telemetry=telemetry_rows(study.telemetry, telemetry), telemetry_columns=TELEMETRY_TABLE,
     )  # fmt: skip
