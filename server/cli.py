@@ -42,12 +42,34 @@ def _protocols(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run(args: argparse.Namespace) -> int:
-    from studies.run.runner import run_protocol
+SWEEP_ONLY = ("engine", "address", "database", "jobs")  # `dyad run` options that go with --seeds
 
-    summary = run_protocol(args.protocol, args.seed, args.out, args.participants, progress=not args.quiet)
-    print(f"{summary['protocol']}: {summary['participants']} participants; summary in {args.out}/summary.json")
-    return 0
+
+def _run(args: argparse.Namespace) -> int:
+    from server.cli_errors import CliError
+
+    if args.seeds is None:
+        given = [f"--{o}" for o in SWEEP_ONLY if getattr(args, o) is not None]
+        if given:
+            raise CliError(f"{', '.join(given)}: only with --seeds (a sweep), not with one --seed")
+        from studies.run.runner import run_protocol
+
+        summary = run_protocol(args.protocol, args.seed, args.out, args.participants, progress=not args.quiet)
+        print(f"{summary['protocol']}: {summary['participants']} participants; summary in {args.out}/summary.json")
+        return 0
+    from studies.run.sweep import parse_seeds, run_sweep
+
+    sweep = run_sweep(
+        args.protocol, parse_seeds(args.seeds), args.out, engine=args.engine or "local", jobs=args.jobs,
+        address=args.address, database=args.database, participants=args.participants, progress=not args.quiet,
+    )  # fmt: skip
+    status = [s["status"] for s in sweep["seeds"]]
+    counts = ", ".join(f"{status.count(k)} {k}" for k in ("ran", "skipped", "failed") if k in status)
+    print(f"{sweep['protocol']}: {len(status)} seeds ({counts}); sweep in {args.out}/sweep.json")
+    failed = [str(s["seed"]) for s in sweep["seeds"] if s["status"] == "failed"]
+    if failed:
+        print(f"dyad run: seeds {', '.join(failed)} failed (see sweep.json); run again to redo them", file=sys.stderr)
+    return 1 if failed else 0
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -136,10 +158,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_demo)
     p = sub.add_parser("run", help="run a protocol headless with simulated participants")
     p.add_argument("protocol", help="a protocol name (see `dyad protocols`) or a .toml file")
-    p.add_argument("--seed", type=int, default=None, help="default: the protocol's seed")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--seed", type=int, default=None, help="default: the protocol's seed")
+    which.add_argument("--seeds", default=None, metavar="A-B", help="a sweep: seeds A-B or a list (0,3,5-9)")
     p.add_argument("--out", required=True, help="folder for the MCAP files, dyad.db and summary.json")
     p.add_argument("--participants", type=int, default=None, help="run only the first N participants")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--engine", choices=("local", "ray"), default=None, help="with --seeds: local processes or Ray")
+    p.add_argument("--address", default=None, help="with --engine ray: the Ray head (HOST:PORT; default a local Ray)")
+    p.add_argument("--database", default=None, metavar="URL", help="with --seeds: default sqlite:///DIR/dyad.db")
+    p.add_argument("--jobs", type=int, default=None, help="with --seeds: seeds at once (default: the CPU count)")
     p.set_defaults(func=_run)
     p = sub.add_parser("report", help="figures, tables and report.html of a study, from its database and recordings")
     p.add_argument("source", metavar="DIR_OR_STUDY", help="a `dyad run` or `dyad serve` folder, or a study of ./data")

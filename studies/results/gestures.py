@@ -165,25 +165,41 @@ def key_results(protocol: Protocol, results: dict[str, list[EpisodeResult]], run
     return out
 
 
-def check(gaze: dict[str, Any], pointing: dict[str, Any]) -> dict[str, bool]:
-    """The claims of 000 the issue asks to show, for one seed's gaze and pointing summaries."""
-    reach = gaze.get("reach_limit_m") or 0.0
+def gaze_claims(gaze: dict[str, Any]) -> dict[str, bool]:
+    """The claims of 000 that a gaze summary decides alone (a sweep of gaze counts these)."""
     ci = gaze.get("test_success_ci95") or [0.0, 0.0]
-    steps = pointing.get("training_episodes_to_policy")
     return {
         "gaze greedy policy alternates ST(human) and ST(obj)": alternates(gaze.get("greedy_policy") or [], GAZE),
         "gaze test success above the baseline 0.25, with its Wilson 95 % interval": (gaze.get("test_success_rate") or 0)
         > BASELINE
         and ci[0] > BASELINE,
+    }
+
+
+def pointing_claims(pointing: dict[str, Any]) -> dict[str, bool]:
+    """The claims of 000 that a pointing summary decides alone (a sweep of pointing counts these)."""
+    steps = pointing.get("training_episodes_to_policy")
+    return {
         "pointing policy within 30 training episodes": steps is not None and steps <= 30,
+        "reused skeleton measured": pointing.get("reused_skeleton_success_rate") is not None,
+    }
+
+
+def check(gaze: dict[str, Any], pointing: dict[str, Any]) -> dict[str, bool]:
+    """The claims of 000 the issue asks to show, for one seed's gaze and pointing summaries."""
+    reach = gaze.get("reach_limit_m") or 0.0
+    alone = {**gaze_claims(gaze), **pointing_claims(pointing)}
+    order = list(alone)[:3] + ["pointing test success above gaze's"] + list(alone)[3:]
+    both = {
         "pointing test success above gaze's": (pointing.get("test_success_rate") or 0)
         > (gaze.get("test_success_rate") or 1),
-        "reused skeleton measured": pointing.get("reused_skeleton_success_rate") is not None,
         # g separates touches from failures: fingertips reach past the grasp point of sim/reach.py's limit
         "boundaries within 0.15 m beyond the reach limit": all(
             s.get("boundary_x_m") is not None and 0.0 < s["boundary_x_m"] - reach < 0.15 for s in (gaze, pointing)
         ),
     }
+    claims = {**alone, **both}
+    return {name: claims[name] for name in [*order, "boundaries within 0.15 m beyond the reach limit"]}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -125,6 +125,21 @@ def _box_potentials(learner, places: list[dict[str, Any]], n_episodes: int) -> d
     return out
 
 
+CHECKS = {
+    "reproduction_accuracy ≥ 0.9": lambda r: (r["reproduction_accuracy"] or 0) >= 0.9,
+    "post_reversal_accuracy ≥ 0.9": lambda r: (r["post_reversal_accuracy"] or 0) >= 0.9,
+    "reversal_rewards_to_switch ≤ 3": lambda r: (
+        r["reversal_rewards_to_switch"] is not None and r["reversal_rewards_to_switch"] <= 3
+    ),
+    "states_near_pickup > states_between_boxes": lambda r: r["states_near_pickup"] > r["states_between_boxes"],
+}
+
+
+def check(summary: dict[str, Any]) -> dict[str, bool]:
+    """002's targets, each true or false for one run's summary."""
+    return {name: bool(test(summary)) for name, test in CHECKS.items()}
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the study for several seeds (`dyad run pick_and_place`, `--jobs` at a time), print the key
     results against the issue's targets and draw the figures."""
@@ -150,13 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     ok = True
     for s, d in zip(args.seeds, dirs, strict=True):
         r = json.loads((d / "summary.json").read_text())
-        passed = (
-            (r["reproduction_accuracy"] or 0) >= 0.9
-            and (r["post_reversal_accuracy"] or 0) >= 0.9
-            and r["reversal_rewards_to_switch"] is not None
-            and r["reversal_rewards_to_switch"] <= 3
-            and r["states_near_pickup"] > r["states_between_boxes"]
-        )
+        passed = all(check(r).values())
         ok &= passed
         keys = ("reproduction_accuracy", "reversal_rewards_to_switch", "post_reversal_accuracy", "states_near_pickup",
                 "states_between_boxes", "states", "corrections", "rewards", "teacher_helps")  # fmt: skip

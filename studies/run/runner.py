@@ -4,6 +4,11 @@
 (`dyad.db`), a checkpoint per session (`checkpoints/`), the protocol file (`protocols/<name>.toml`) and
 `summary.json`. At start it salvages what an interrupted earlier run left behind (`studies.run.recovery`):
 their MCAP files are repaired up to the last flush and the sessions marked `recovered`.
+
+With `database` (a URL) the rows go to that database instead of the folder's own `dyad.db`: a sweep's
+seeds share one (`studies.run.sweep`). Recovery and the run index then count only the sessions recorded in
+the run's own folders (`scope`, default the output folder), so seeds running at once never salvage each
+other's running sessions.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -67,6 +73,8 @@ def run_protocol(
     progress: bool = True,
     world_config: WorldConfig | None = None,
     rates: LogRates | None = None,
+    database: str | None = None,
+    scope: Sequence[Path] | None = None,
 ) -> dict[str, Any]:
     protocol = resolve_protocol(protocol_ref)
     seed = protocol.seed if seed is None else seed
@@ -81,14 +89,17 @@ def run_protocol(
     out = Path(out)
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     keep_protocol(protocol, out)
-    db = open_database(f"sqlite:///{(out / 'dyad.db').resolve()}")
+    db = open_database(database or f"sqlite:///{(out / 'dyad.db').resolve()}")
+    mine = None if database is None and scope is None else [Path(f).resolve() for f in (scope or [out])]
     try:
-        for r in recover_interrupted(db):
-            print(f"recovered interrupted session {r.session_id}: {r.messages} messages in {r.mcap}", file=sys.stderr)
+        for folder in mine or [None]:
+            for r in recover_interrupted(db, folder):
+                what = f"recovered interrupted session {r.session_id}: {r.messages} messages in {r.mcap}"
+                print(what, file=sys.stderr)
         plan = schedule.participants
         if participants is not None:
             plan = plan[:participants]
-        run_index = len(db.sessions_with_status("completed")) + len(db.sessions_with_status("recovered"))
+        run_index = _finished_sessions(db, mine)
         study = db.create_study(study_name(protocol, seed, run_index), protocol.name, protocol.hash, protocol.version)
         world = World(world_config)
         model_hash = None
@@ -130,6 +141,14 @@ def run_protocol(
         return summary
     finally:
         db.close()
+
+
+def _finished_sessions(db, folders: list[Path] | None) -> int:
+    """Sessions that ended (completed or recovered): the run index. With `folders`, only those recorded there."""
+    rows = db.sessions_with_status("completed") + db.sessions_with_status("recovered")
+    if folders is None:
+        return len(rows)
+    return sum(1 for r in rows if r.mcap_path and Path(r.mcap_path).parent in folders)
 
 
 def keep_protocol(protocol: Protocol, out: Path) -> None:

@@ -11,6 +11,7 @@ loaded); they raise `StorageError` for missing rows and bad values.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import logging
 import math
@@ -98,7 +99,10 @@ def open_database(url: str) -> Database:
     if on_disk:
         Path(parsed.database).parent.mkdir(mode=DIR_MODE, parents=True, exist_ok=True)  # a folder made here: 0700
         # Made 0600 before SQLite opens it: SQLite gives the WAL and shared-memory files the database's mode.
-        os.close(os.open(parsed.database, os.O_WRONLY | os.O_CREAT, FILE_MODE))
+        # Only when missing: closing any descriptor of an open database drops this process's POSIX locks on
+        # it, and another connection of the process writing then can corrupt it (a sweep's driver).
+        with contextlib.suppress(FileExistsError):
+            os.close(os.open(parsed.database, os.O_WRONLY | os.O_CREAT | os.O_EXCL, FILE_MODE))
     where = parsed.render_as_string(hide_password=True)
     engine = create_engine(url)
     if sqlite:
