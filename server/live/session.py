@@ -63,11 +63,14 @@ class LiveSession:
         viewer_factory: Callable[..., Any] | None = None,
         clock=None,
         feed=None,
+        viewer_key: str | None = None,
     ):
         """`clock`: the session clock (default the real-time one; a test's FastClock); `feed`: a simulated
         participant whose inputs go into this session's InputQueue as a person's would (the conformance
-        test's)."""
+        test's). `viewer_key`: the secret the viewer's server requires in every handshake, which only the
+        app's relay sends (`server.viewer.viewer_key`; None: no key)."""
         self.name = name
+        self.viewer_key = viewer_key
         self._world_factory = world_factory
         self._learner_factory = learner_factory or HoldStill
         self._base_clock, self._feed = clock, feed
@@ -241,7 +244,10 @@ class LiveSession:
         self.rules = self.world.rules
         self.robot = self.world.robot
         make_viewer = self._viewer_factory or SceneViewer
-        self.viewer = make_viewer(describe(self.world), self.submit, port=self._viewer_port, **self._viewer_options())
+        options = self._viewer_options()
+        if self.viewer_key is not None:
+            options["viewer_key"] = self.viewer_key
+        self.viewer = make_viewer(describe(self.world), self.submit, port=self._viewer_port, **options)
         self._publish()
 
     def _viewer_options(self) -> dict[str, Any]:

@@ -59,12 +59,13 @@ class StudyLiveSession(LiveSession):
         clock=None,
         feed=None,
         viewer_factory=None,
+        viewer_key: str | None = None,
     ):
         """`clock`: the session clock (default the real-time one); `feed`: a simulated participant whose
         inputs go into this session's InputQueue as a person's would (the conformance test's)."""
         super().__init__(
             self._make_world, name=name, viewer_port=viewer_port, queue_size=queue_size,
-            viewer_factory=viewer_factory, clock=clock, feed=feed,
+            viewer_factory=viewer_factory, clock=clock, feed=feed, viewer_key=viewer_key,
         )  # fmt: skip
         self.plan, self.records = plan, records
         self.finished_linger = finished_linger

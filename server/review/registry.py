@@ -93,6 +93,7 @@ class ReviewRegistry:
     def open(self, session_id: int, reviewer: str | None = None) -> tuple[str, object]:
         """(view key, a new ReviewViewer of the session); `reviewer` names its annotations by default."""
         from server.review.viewer import ReviewViewer
+        from server.viewer.viewer_key import new_viewer_key
         from studies.recording.errors import RecordingError
         from studies.review.timeline_index import TimelineIndex
 
@@ -105,7 +106,9 @@ class ReviewRegistry:
         except RecordingError as exc:
             raise InvalidRequestError(f"session {session_id}'s recording cannot be reviewed: {exc}") from exc
         try:
-            viewer = ReviewViewer(index, port=free_port(), annotations=annotations, codes=source.codes)
+            viewer = ReviewViewer(
+                index, port=free_port(), annotations=annotations, codes=source.codes, viewer_key=new_viewer_key()
+            )
         except ValueError as exc:
             index.close()
             raise InvalidRequestError(f"session {session_id}'s recording cannot be reviewed: {exc}") from exc

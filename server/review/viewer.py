@@ -46,8 +46,10 @@ class ReviewViewer(SceneViewer):
         host: str = "127.0.0.1",
         annotations=None,
         codes: tuple[str, ...] = (),
+        viewer_key: str | None = None,
     ):
-        """`annotations`: a `server.review.panels.AnnotationSink` (None: the panel says they are off)."""
+        """`annotations`: a `server.review.panels.AnnotationSink` (None: the panel says they are off);
+        `viewer_key`: the secret its server requires, which the app's relay sends."""
         self.index = index
         self.t = index.start
         self.speed = 1.0
@@ -61,6 +63,7 @@ class ReviewViewer(SceneViewer):
             port=port,
             host=host,
             label=f"Review: {index.path.name}",
+            viewer_key=viewer_key,
         )
         self.seek(index.start)
         self._player = threading.Thread(target=self._play_loop, name="review-player", daemon=True)

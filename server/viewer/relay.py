@@ -128,21 +128,31 @@ class RelayCounts:
         self.dropped: dict[str, int] = {}
 
 
-async def relay(websocket: WebSocket, port: int, watch_only: bool = False, counts: RelayCounts | None = None) -> None:
+async def relay(
+    websocket: WebSocket,
+    port: int,
+    watch_only: bool = False,
+    counts: RelayCounts | None = None,
+    key: str | None = None,
+) -> None:
     """Connect to the viser server on 127.0.0.1:port with the browser's subprotocol, then pump frames.
 
-    `watch_only` (an experimenter's connection): only WATCH_ONLY_MESSAGES go on to viser.
+    `watch_only` (an experimenter's connection): only WATCH_ONLY_MESSAGES go on to viser. `key`: the
+    session's viewer key, sent in the handshake (`server.viewer.viewer_key`).
     """
     counts = counts if counts is not None else RelayCounts()
     from websockets import Subprotocol
     from websockets.asyncio.client import connect
     from websockets.exceptions import WebSocketException
 
+    from server.viewer.viewer_key import key_headers
+
     offered = websocket.scope.get("subprotocols") or []
     try:
         upstream = await connect(
             f"ws://127.0.0.1:{port}",
             subprotocols=[Subprotocol(p) for p in offered] or None,
+            additional_headers=key_headers(key),
             max_size=None,
             compression=None,
             open_timeout=5,
@@ -243,7 +253,7 @@ async def viewer_socket(websocket: WebSocket, session_id: str):
     relays = getattr(websocket.app.state, "participant_relays", None)  # server/routes/telemetry.py's
     if not watch_only and relays is not None:  # the participant's frames, for their telemetry: a few ints a connection
         relays.setdefault(session_id, []).append(counts)
-    await relay(websocket, port, watch_only=watch_only, counts=counts)
+    await relay(websocket, port, watch_only=watch_only, counts=counts, key=entry.live.viewer_key)
     if counts.dropped:
         log.info("viewer relay, session %s: dropped the watcher's %s", session_id, counts.dropped)
 

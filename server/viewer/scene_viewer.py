@@ -8,7 +8,9 @@ map are off: software WebGL renders them at 0.4 fps (platform-notes).
 Every viser callback is `async def` and only calls `submit(event)`: the session thread alone owns the
 world. While a paced round waits for "Start the round" (`show_ready(True)`) the scene is frozen: what the
 participant does then is not submitted but said on screen (`EARLY_INPUT_NOTICE`); letting go still is.
-The server binds 127.0.0.1; participants reach it only through the app's token-checked relay.
+The server binds 127.0.0.1 and, given a `viewer_key`, answers only handshakes that carry it
+(`server.viewer.viewer_key`): participants reach it only through the app's token-checked relay, which
+alone holds the key.
 """
 
 from __future__ import annotations
@@ -103,10 +105,14 @@ class SceneViewer:
         label: str = "Dyad Studio",
         instructions: str = "",
         on_ready: Callable[[], object] | None = None,
+        viewer_key: str | None = None,
     ):
         """`instructions`: the protocol's text, shown in the panel. `on_ready`: a "Start the round" button
-        (hidden until `show_ready`) for sessions the participant paces; it calls `on_ready()`."""
+        (hidden until `show_ready`) for sessions the participant paces; it calls `on_ready()`.
+        `viewer_key`: the secret a client's handshake must carry (None: viser as shipped, any local client)."""
         import viser
+
+        from server.viewer.viewer_key import keyed_server
 
         self.scene = scene
         self._forward = submit
@@ -118,7 +124,8 @@ class SceneViewer:
         self._ready = None
         # viser prints a banner with its own URL even when not verbose; that URL bypasses the app's
         # token check (and is unreachable off this machine), so keep it off the operator's console.
-        with contextlib.redirect_stdout(io.StringIO()):
+        self.viewer_key = viewer_key
+        with contextlib.redirect_stdout(io.StringIO()), keyed_server(viewer_key):
             self.server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
         self.port = self.server.get_port()
         self._lock = threading.Lock()  # publish and set_status may come from different threads
