@@ -68,6 +68,7 @@ def create_app(
             queue_size=settings.input_queue_size,
             records=StudyRecords(settings.data_dir, settings.database_url),
             protocol_dir=settings.protocol_dir,
+            session_hosts=settings.session_hosts,
         )
         app.state.settings = settings
         app.state.registry = sessions

@@ -11,6 +11,7 @@ import os
 import secrets
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -35,6 +36,9 @@ class Settings(BaseSettings):
     viser_port_start: int = Field(8100, ge=0, le=65535)  # each live session's viser server takes the next free port
     max_live_sessions: int = Field(4, ge=1, le=64)  # a session steps a world in real time on a shared CPU
     input_queue_size: int = Field(256, ge=8, le=100_000)
+    # Where each live session runs: "process", a session host of its own (a crash or kill -9 fails that
+    # session alone); "thread", in the app's process (docs/studies.md "Session hosts").
+    session_hosts: Literal["process", "thread"] = "thread"
     # A folder of the lab's own protocol files (*.toml), offered besides the built-in ones (and winning a clash).
     protocol_dir: Path | None = None
     # Participants who join through a study link /study/{protocol}/join (docs/studies.md):

@@ -7,6 +7,11 @@ stepping at once. Stopped sessions stay listed (their final status) until the ap
 Two kinds: free play (a scenario; the robot holds still and only the person acts) and study sessions
 (one participant of a protocol, run by `StudyLiveSession`, recorded and written to the database).
 Protocols are looked up by name in the optional `protocol_dir` first, then among the built-in ones.
+
+Where a session runs (`session_hosts`): "process", each in a session host of its own (`server.hosts`:
+a child process built from a picklable spec, `SessionEntry.live` its app-side `HostedSession`; a host
+killed or crashed fails that session alone, its recording salvaged at once), or "thread", in this
+process (`LiveSession`; for tests that inject world or learner factories a child cannot receive).
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from sim.scenarios import get_scenario
 from studies.run.study_records import StudyPlan, StudyRecords
 
 MAX_KEPT = 200  # stopped sessions remembered for their status
+SESSION_HOSTS = ("process", "thread")
 
 
 class SessionNotFoundError(ServerError, KeyError):
@@ -39,7 +45,7 @@ class SessionEntry:
     scenario: str
     seed: int
     created_at: float
-    live: LiveSession
+    live: LiveSession  # or a HostedSession (server.hosts), which offers the same interface
     token_hash: str
     protocol: str | None = None  # study sessions: the protocol and the participant's code
     participant: str | None = None
@@ -66,7 +72,13 @@ class SessionRegistry:
         learner_factory: Callable[[], object] | None = None,
         records: StudyRecords | None = None,
         protocol_dir: str | Path | None = None,
+        session_hosts: str = "thread",
     ):
+        if session_hosts not in SESSION_HOSTS:
+            raise ValueError(f"session_hosts must be one of {list(SESSION_HOSTS)}, not {session_hosts!r}")
+        if session_hosts == "process" and (world_factory is not default_world_factory or learner_factory):
+            raise ValueError("injected world or learner factories run in this process: use session_hosts='thread'")
+        self.session_hosts = session_hosts
         self.max_live = max_live
         self.viewer_port_start = viewer_port_start
         self.queue_size = queue_size
@@ -125,8 +137,15 @@ class SessionRegistry:
             self._opening += 1
         try:
             session_id = secrets.token_hex(6)
-            options = dict(name=session_id, viewer_port=self.viewer_port_start, queue_size=self.queue_size)
-            if plan is not None:
+            from server.viewer.viewer_key import new_viewer_key
+
+            options = dict(
+                name=session_id, viewer_port=self.viewer_port_start, queue_size=self.queue_size,
+                viewer_key=new_viewer_key(),  # only the relay has it: the viewer's port serves no one else
+            )  # fmt: skip
+            if self.session_hosts == "process":
+                live = self._open_host(session_id, scenario, seed, person_present, plan, options["viewer_key"])
+            elif plan is not None:
                 from server.live.study_session import StudyLiveSession
 
                 live = StudyLiveSession(plan, self._records(), **options).open()
@@ -146,6 +165,32 @@ class SessionRegistry:
             self._by_token[entry.token_hash] = session_id
             self._forget_old()
         return entry, token
+
+    def _open_host(
+        self, session_id: str, scenario: str, seed: int, person_present: bool | None, plan, viewer_key: str | None
+    ):
+        """A session host for the session (server/hosts/): its spec, its process started and opened."""
+        from server.hosts.hosted_session import HostedSession
+        from server.hosts.messages import HostSpec
+
+        study = {}
+        if plan is not None:
+            records = self._records()
+            _ = records.db  # opened here first: its crash recovery must run before any host has a session running
+            study = dict(plan=plan, data_dir=str(records.data_dir), database_url=records.database_url)
+        spec = HostSpec(
+            session_id, "study" if plan is not None else "free_play", scenario, seed, person_present,
+            viewer_port=self.viewer_port_start, viewer_key=viewer_key, queue_size=self.queue_size, **study,
+        )  # fmt: skip
+        return HostedSession(spec, on_death=self._host_died).open()
+
+    def _host_died(self, live) -> None:
+        """A host ended without stopping (killed, crashed): salvage its session's recording now."""
+        if live.record is not None and self.records is not None:
+            from server.hosts.host_recovery import recover_session
+
+            recover_session(self.records, live.record.session_id)
+            live.record.status = self.records.db.get_session(live.record.session_id).status
 
     # -- protocols ------------------------------------------------------------------------------------
     def protocols(self) -> dict[str, Path]:
@@ -221,8 +266,12 @@ class SessionRegistry:
         return sum(e.live.stepping for e in self._entries.values())
 
     def close_all(self) -> None:
-        for entry in list(self._entries.values()):
-            entry.live.stop()
+        """Stop every session, side by side (each host closes its own recording)."""
+        stops = [threading.Thread(target=e.live.stop, daemon=True) for e in list(self._entries.values())]
+        for t in stops:
+            t.start()
+        for t in stops:
+            t.join(15)
         if self.records is not None:
             self.records.close()
 

@@ -1,0 +1,120 @@
+"""The session host's main: a child process that builds one live session from its spec and serves it.
+
+It owns the session's world, learner, recorder and viewer (`LiveSession` or `StudyLiveSession`, the same
+thread as in-process). Its main thread reads the app's messages and pushes a `Snapshot` every
+1/`snapshot_hz` s and right after each control; it never waits on the app. When the app's end of the
+pipe closes (the app died), it stops the session as a stop would, so the recording is closed and the
+row marked. SIGINT is ignored: a Ctrl-C in the app's terminal reaches the whole process group, and the
+app stops its hosts itself, in order.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import time
+from typing import Any
+
+from server.errors import SessionStateError
+from server.hosts.messages import Closed, Control, HostSpec, Note, Opened, OpenFailed, Snapshot, Submit
+
+log = logging.getLogger(__name__)
+
+
+def build_session(spec: HostSpec):
+    """The live session the spec describes, not yet opened."""
+    options: dict[str, Any] = dict(name=spec.name, viewer_port=spec.viewer_port, queue_size=spec.queue_size)
+    if spec.viewer_key is not None:
+        options["viewer_key"] = spec.viewer_key
+    if spec.kind == "study":
+        from server.hosts.host_records import HostRecords
+        from server.live.study_session import StudyLiveSession
+
+        return StudyLiveSession(spec.plan, HostRecords(spec.data_dir, spec.database_url), **options)
+    from server.live.registry import default_world_factory
+    from server.live.session import LiveSession
+
+    return LiveSession(default_world_factory(spec.scenario, spec.seed, spec.person_present), **options)
+
+
+def host_main(spec: HostSpec, conn) -> None:
+    """The child's entry point (multiprocessing target)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    logging.basicConfig(level=logging.WARNING, format=f"host {spec.name} %(levelname)s %(name)s: %(message)s")
+    try:
+        live = build_session(spec).open()
+    except Exception as exc:
+        conn.send(OpenFailed(f"{type(exc).__name__}: {exc}"))
+        conn.close()
+        return
+    conn.send(
+        Opened(
+            os.getpid(), spec.viewer_host, live.viewer_port, getattr(live, "viewer_key", spec.viewer_key),
+            live.robot, live.rules, getattr(live, "record", None),
+        )
+    )  # fmt: skip
+    loop = _HostLoop(live, spec, conn)
+    try:
+        loop.serve()
+    finally:
+        live.stop()
+        try:
+            conn.send(loop.snapshot())
+            conn.send(Closed())
+        except (OSError, EOFError):  # the app is gone: nobody to tell
+            pass
+        conn.close()
+
+
+class _HostLoop:
+    def __init__(self, live, spec: HostSpec, conn):
+        self.live, self.conn = live, conn
+        self.period = 1.0 / spec.snapshot_hz
+        self.acked = 0  # the last control applied
+        self.error: str | None = None  # the last control refused
+
+    def serve(self) -> None:
+        """Until the app says stop or goes away: apply its messages, push snapshots."""
+        live, conn = self.live, self.conn
+        due = 0.0
+        while True:
+            if conn.poll(max(0.0, due - time.monotonic())):
+                try:
+                    message = conn.recv()
+                except (EOFError, OSError):
+                    return  # the app died: stop the session (host_main's finally)
+                if isinstance(message, Control):
+                    self.acked = message.seq
+                    if message.action == "stop":
+                        return
+                    self.error = _apply(live, message.action)
+                    due = 0.0  # tell the app at once
+                elif isinstance(message, Submit):
+                    live.submit(message.event)
+                elif isinstance(message, Note):
+                    getattr(live, "note_telemetry", lambda report: None)(message.report)
+                if time.monotonic() < due:  # a flood of inputs still lets the snapshots out
+                    continue
+            try:
+                conn.send(self.snapshot())
+            except (OSError, EOFError):
+                return
+            due = time.monotonic() + self.period
+
+    def snapshot(self) -> Snapshot:
+        live = self.live
+        return Snapshot(self.acked, time.time(), live.status(), live.body_positions(), self.error)
+
+
+def _apply(live, action: str) -> str | None:
+    try:
+        if action == "ready":
+            ready = getattr(live, "ready", None)
+            if ready is not None:
+                ready()
+        else:
+            getattr(live, action)()
+    except SessionStateError as exc:
+        return str(exc)
+    return None

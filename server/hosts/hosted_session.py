@@ -1,0 +1,290 @@
+"""HostedSession: the app's side of a session host, offering the `LiveSession` interface the app uses.
+
+It starts the host (a "spawn" child running `server.hosts.host_process.host_main`), then never waits on
+it: controls, inputs and notes go to a sender thread (so a host that reads slowly cannot block the event
+loop or a request; inputs beyond `queue_size` unsent are refused, as a full InputQueue refuses them), and
+a watcher thread takes in the host's snapshots. Reads (`status()`, `state`, `body_positions()`, ...)
+return the latest snapshot. A control is checked here against the state as last known and applied
+locally at once (the state it asks for is shown until a snapshot that has seen it arrives), so the
+API's answers are as immediate as in-process. When the host's pipe ends without its `Closed` (killed,
+crashed), the watcher marks the session `failed` at once and then calls `on_death`, which salvages the
+session's recording (`server.hosts.host_recovery`).
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import queue
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from server.errors import SessionStartError, SessionStateError
+from server.hosts.messages import Closed, Control, HostSpec, Note, Opened, OpenFailed, Snapshot, Submit
+from server.live.session import PUBLISHED_POSE_SLACK
+from sim.inputs import HumanInput
+
+log = logging.getLogger(__name__)
+
+TRANSITIONS = {  # control -> (the states it is allowed from, the state it leads to), as LiveSession's
+    "start": ({"ready", "paused", "running"}, "running"),
+    "pause": ({"running", "paused"}, "paused"),
+    "resume": ({"paused", "running"}, "running"),
+}
+
+
+class HostedSession:
+    def __init__(self, spec: HostSpec, on_death: Callable[[HostedSession], None] | None = None, context=None):
+        self.spec = spec
+        self.name = spec.name
+        self.plan = spec.plan
+        self._on_death = on_death
+        self._context = context or multiprocessing.get_context("spawn")
+        self.process = None
+        self.pid: int | None = None
+        self.exitcode: int | None = None
+        self.viewer_host = spec.viewer_host
+        self._viewer_port: int | None = None
+        self.viewer_key = spec.viewer_key
+        self.robot = ""
+        self.rules = None
+        self.record = None  # a study session's SessionRecord, its status following the snapshots
+        self.error: str | None = None
+        self._state = "opening"
+        self._status: dict[str, Any] = {}
+        self._bodies: dict[str, list[float]] = {}
+        self._waiting_cleared = False  # "ready" sent, not yet seen by a snapshot
+        self._seq = 0  # controls sent
+        self._acked = 0  # controls the latest snapshot has seen
+        self._lock = threading.Lock()
+        self._outbox: queue.Queue = queue.Queue()
+        self._unsent_inputs = 0
+        self._closed = threading.Event()  # the pipe ended (Closed or EOF)
+        self._conn = None
+        self.last_snapshot_at = 0.0  # [s] time.monotonic() of the latest snapshot
+
+    # -- the host -------------------------------------------------------------------------------------
+    def open(self, timeout: float = 90.0) -> HostedSession:
+        """Start the host; return once its world and viewer are up (SessionStartError if they are not)."""
+        from server.hosts.host_process import host_main
+
+        ours, theirs = self._context.Pipe(duplex=True)
+        self.process = self._context.Process(
+            target=host_main, args=(self.spec, theirs), name=f"host-{self.name}", daemon=True
+        )
+        self.process.start()
+        theirs.close()  # only the child holds its end: its death is our end's EOF
+        self.pid, self._conn = self.process.pid, ours
+        try:
+            if not ours.poll(timeout):
+                raise SessionStartError(f"session {self.name}: its host did not open within {timeout} s")
+            first = ours.recv()
+        except (EOFError, OSError) as exc:
+            self._kill()
+            raise SessionStartError(f"session {self.name}: its host exited while opening ({exc!r})") from exc
+        except SessionStartError:
+            self._kill()
+            raise
+        if isinstance(first, OpenFailed):
+            self._kill()
+            self._state, self.error = "failed", first.error
+            raise SessionStartError(f"session {self.name} could not start: {first.error}")
+        assert isinstance(first, Opened), first
+        self._viewer_port, self.viewer_host, self.viewer_key = first.viewer_port, first.viewer_host, first.viewer_key
+        self.robot, self.rules, self.record = first.robot, first.rules, first.record
+        self._state = "ready"
+        try:
+            snap = ours.recv() if ours.poll(timeout) else None  # the host pushes its first at once
+        except (EOFError, OSError):
+            snap = None
+        if isinstance(snap, Snapshot):
+            self._take(snap)
+        threading.Thread(target=self._watch, name=f"host-watch-{self.name}", daemon=True).start()
+        threading.Thread(target=self._send_loop, name=f"host-send-{self.name}", daemon=True).start()
+        return self
+
+    def _kill(self) -> None:
+        if self.process is not None and self.process.is_alive():
+            self.process.kill()
+            self.process.join(5)
+
+    def _watch(self) -> None:
+        """Take in the host's snapshots until its pipe ends; a pipe that ends without Closed is a death."""
+        conn, closed = self._conn, False
+        while True:
+            try:
+                message = conn.recv()
+            except (EOFError, OSError):
+                break
+            if isinstance(message, Snapshot):
+                self._take(message)
+            elif isinstance(message, Closed):
+                closed = True
+                break
+        self._closed.set()
+        if closed:
+            return
+        self.process.join(1.0)
+        self.exitcode = self.process.exitcode
+        with self._lock:
+            if self._state not in ("stopped", "failed"):
+                self._state = "failed"
+                self.error = f"the session's host (pid {self.pid}) died, exit code {self.exitcode}"
+        log.error("session %s: %s", self.name, self.error)
+        if self._on_death is not None:
+            try:
+                self._on_death(self)
+            except Exception:  # the salvage must not kill the watcher silently
+                log.exception("session %s: recovering after its host died failed", self.name)
+
+    def _take(self, snap: Snapshot) -> None:
+        with self._lock:
+            self._status, self._bodies, self._acked = snap.status, snap.body_positions, snap.acked
+            self.last_snapshot_at = time.monotonic()
+            if snap.acked >= self._seq:  # it has seen every control sent: its state is the state
+                self._state = snap.status.get("state", self._state)
+                self._waiting_cleared = False
+                self.error = snap.status.get("error") or self.error
+            if self.record is not None:
+                db_status = (snap.status.get("study") or {}).get("db_status")
+                if db_status:
+                    self.record.status = db_status
+
+    def _send_loop(self) -> None:
+        conn = self._conn
+        while True:
+            message = self._outbox.get()
+            if message is None:
+                return
+            if isinstance(message, Submit):
+                with self._lock:
+                    self._unsent_inputs -= 1
+            try:
+                conn.send(message)
+            except (OSError, EOFError, ValueError):  # the host is gone: the watcher says so
+                return
+
+    def _control(self, action: str) -> None:
+        with self._lock:
+            self._seq += 1
+            self._outbox.put(Control(self._seq, action))
+
+    # -- control (any thread; none of them waits on the host but stop) ---------------------------------
+    def start(self) -> None:
+        self._transition("start")
+
+    def pause(self) -> None:
+        self._transition("pause")
+
+    def resume(self) -> None:
+        self._transition("resume")
+
+    def _transition(self, action: str) -> None:
+        allowed, to = TRANSITIONS[action]
+        with self._lock:
+            if self._state not in allowed:
+                raise SessionStateError(
+                    f"session {self.name} is {self._state}; it can become {to} only from {sorted(allowed)}"
+                )
+            self._state = to
+            self._seq += 1
+            self._outbox.put(Control(self._seq, action))
+
+    def ready(self) -> bool:
+        """The participant starts the round they are waiting at; False when no round is waiting."""
+        with self._lock:
+            study = self._status.get("study") or {}
+            if self._waiting_cleared or not study.get("waiting_for_participant"):
+                return False
+            self._waiting_cleared = True
+            self._seq += 1
+            self._outbox.put(Control(self._seq, "ready"))
+        return True
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """Stop the session (its recording closed, its row marked) and end the host. Idempotent."""
+        if self.process is None:
+            self._state = "stopped"
+            return
+        with self._lock:
+            if not self._closed.is_set():
+                self._seq += 1
+                self._outbox.put(Control(self._seq, "stop"))
+        if not self._closed.wait(timeout):
+            log.error("session %s: its host did not stop within %s s; killed", self.name, timeout)
+            self._kill()
+            self._closed.wait(2.0)
+        self._outbox.put(None)
+        self.process.join(2.0)
+        with self._lock:  # the final snapshot said stopped (or failed); a host killed here: stopped
+            if self._state not in ("stopped", "failed"):
+                self._state = "stopped"
+
+    # -- inputs ---------------------------------------------------------------------------------------
+    def check_input(self, event: HumanInput) -> None:
+        """Raise InvalidInputError now for an input the world would refuse (its rules, the latest poses)."""
+        if self.rules is None or not self.alive:
+            raise SessionStateError(f"session {self.name} is {self._state}")
+        bodies = self._bodies
+        self.rules.check(event, bodies.get, slack=PUBLISHED_POSE_SLACK)
+
+    def submit(self, event: HumanInput) -> bool:
+        """Send an input to the host; False when `queue_size` inputs are still unsent or it has ended."""
+        with self._lock:
+            if self._closed.is_set() or self._unsent_inputs >= self.spec.queue_size:
+                return False
+            self._unsent_inputs += 1
+            self._outbox.put(Submit(0, event))
+        return True
+
+    def note_telemetry(self, report: dict[str, Any]) -> None:
+        self._outbox.put(Note(0, dict(report)))
+
+    # -- what the app reads ---------------------------------------------------------------------------
+    @property
+    def state(self) -> str:
+        return self._state
+
+    @property
+    def viewer_port(self) -> int | None:
+        return self._viewer_port if self.alive else None
+
+    @property
+    def alive(self) -> bool:
+        return self._state in ("ready", "running", "paused", "finished")
+
+    @property
+    def stepping(self) -> bool:
+        return self._state in ("opening", "ready", "running", "paused")
+
+    @property
+    def outcome(self) -> str | None:
+        return (self._status.get("study") or {}).get("outcome")
+
+    @property
+    def learner_source(self) -> str:
+        return (self._status.get("study") or {}).get("learner_state", "")
+
+    @property
+    def results(self) -> list[dict[str, Any]]:
+        return list((self._status.get("study") or {}).get("results", []))
+
+    def seconds_left(self) -> float | None:
+        return (self._status.get("study") or {}).get("round_seconds_left")
+
+    def body_positions(self) -> dict[str, list[float]]:
+        return {name: list(pos) for name, pos in self._bodies.items()}
+
+    def status(self) -> dict[str, Any]:
+        with self._lock:
+            status = dict(self._status)
+            state = self._state
+            study = status.get("study")
+            if isinstance(study, dict) and self._waiting_cleared:
+                status["study"] = {**study, "waiting_for_participant": False}
+        status.update(state=state, robot=self.robot, error=self.error if state == "failed" else status.get("error"))
+        status.setdefault("steps", 0)
+        status["host"] = {"kind": "process", "pid": self.pid, "exitcode": self.exitcode}
+        return status

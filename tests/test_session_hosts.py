@@ -1,0 +1,112 @@
+"""Session hosts (issue 16 items 1 and 2): each live session in its own process; kill -9 of one host fails
+that session alone within a second, the others keep real time, and the participant's reload resumes it in
+a new host from its last checkpoint, its recording salvaged."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import time
+
+import pytest
+from study_path_helpers import EXP, join_and_consent, play_round, studio, study_status, wait_for
+
+from server.hosts.messages import Control, HostSpec
+from server.live.registry import SessionRegistry
+from studies.recording.reader import SessionReader
+
+STUDY = "study_path"
+CONTROL_DT = 0.01  # [s] the worlds' control step
+
+
+def _free_play(client) -> str:
+    r = client.post("/api/sessions", json={"scenario": "katana_pick_place", "start": True}, headers=EXP)
+    assert r.status_code == 201, r.text
+    return r.json()["id"]
+
+
+def _status(client, sid: str) -> dict:
+    return client.get(f"/api/sessions/{sid}", headers=EXP).json()["status"]
+
+
+def test_sessions_created_through_the_app_run_in_their_own_processes(tmp_path):
+    with studio(tmp_path, 0, session_hosts="process") as client:
+        a, b = _free_play(client), _free_play(client)
+        pids = {sid: _status(client, sid)["host"]["pid"] for sid in (a, b)}
+        assert len(set(pids.values())) == 2 and os.getpid() not in pids.values()
+        for sid in (a, b):  # stepping in its host, its state pushed to the app
+            wait_for(lambda sid=sid: _status(client, sid)["steps"] > 50, what=f"session {sid} to step")
+            entry = client.app.state.registry.get(sid)
+            assert entry.live.viewer_port and entry.live.viewer_key  # reached through the relay with its key
+        r = client.post(f"/api/sessions/{a}/pause", headers=EXP)  # controls answer at once, as in-process
+        assert r.status_code == 200 and r.json()["status"]["state"] == "paused"
+        assert client.post(f"/api/sessions/{a}/start", headers=EXP).json()["status"]["state"] == "running"
+        r = client.post(f"/api/sessions/{b}/stop", headers=EXP)
+        assert r.json()["status"]["state"] == "stopped"
+        assert client.post(f"/api/sessions/{b}/pause", headers=EXP).status_code == 409
+    assert not any(_alive(pid) for pid in pids.values())  # the app's shutdown ended every host
+
+
+def test_kill_9_of_a_host_fails_that_session_alone_and_the_reload_resumes_it(tmp_path):
+    with studio(tmp_path, 0, session_hosts="process") as client:
+        other = _free_play(client)
+        join_and_consent(client, STUDY)
+        viewer = client.post(f"/study/{STUDY}/session").json()["viewer"]
+        sid, token = viewer.split("/")[2].split("?")[0], viewer.split("token=")[1]
+        play_round(client, sid, token)  # round 1 ends: a checkpoint at episode 2
+        assert client.post(f"/api/sessions/{sid}/ready", params={"token": token}).json() == {"started": True}
+        wait_for(lambda: not study_status(client, sid)["study"]["waiting_for_participant"], what="round 2")
+        crashed = study_status(client, sid)["study"]
+        pid = _status(client, sid)["host"]["pid"]
+        before = _status(client, other)
+
+        os.kill(pid, signal.SIGKILL)
+        killed_at = time.monotonic()
+        failed = wait_for(lambda: (s := _status(client, sid))["state"] == "failed" and s, 1.0, "the killed session")
+        assert time.monotonic() - killed_at < 1.0 and f"pid {pid}" in failed["error"]
+        assert failed["host"]["exitcode"] == -signal.SIGKILL
+
+        t0, sim0 = time.monotonic(), _status(client, other)["sim_time"]
+        wait_for(lambda: _status(client, other)["sim_time"] >= sim0 + 1.0, 5.0, "1 s of the other session")
+        wall = time.monotonic() - t0
+        after = _status(client, other)
+        assert after["state"] == "running" and 0.8 < wall < 1.4, wall  # real time, at the snapshots' 20 Hz
+        assert after["late_steps"] - before["late_steps"] <= 5
+
+        db = client.app.state.registry.records.db
+        row = wait_for(lambda: (r := db.get_session(crashed["db_session"])).status == "recovered" and r, 5.0, "salvage")
+        assert [e.index for e in db.episodes_of(row.id)] == [0]  # round 2 never ended
+        with SessionReader(row.mcap_path) as rec:  # salvaged: the indexed reader opens it
+            assert rec.topics()["/study/events"] >= 2  # the start and end of round 1, at least
+
+        r = client.get(f"/study/{STUDY}/session", follow_redirects=False)  # the participant's reload
+        assert r.status_code == 303, r.text
+        sid2 = r.headers["location"].split("/")[2].split("?")[0]
+        assert sid2 != sid
+        now = wait_for(lambda: (s := study_status(client, sid2))["study"]["waiting_for_participant"] and s, what="it")
+        assert now["study"]["episode"] == 2 and now["study"]["learner_state"].startswith("resumed at episode 2")
+        assert now["host"]["pid"] not in (pid, os.getpid())
+        assert _status(client, other)["state"] == "running"
+
+
+def test_a_host_spec_is_picklable_and_checked(tmp_path):
+    registry = SessionRegistry(protocol_dir=os.path.join(os.path.dirname(__file__), "protocols"))
+    plan = registry.plan(STUDY, None, 0, paced=True)
+    spec = HostSpec("s1", "study", plan.protocol.scenario, plan.seed, plan=plan, data_dir=str(tmp_path),
+                    database_url=f"sqlite:///{tmp_path}/dyad.db")  # fmt: skip
+    assert pickle.loads(pickle.dumps(spec)) == spec  # what a spawned (or remote) host receives
+    with pytest.raises(ValueError, match="needs a plan"):
+        HostSpec("s2", "study", "katana_pick_place", 0)
+    with pytest.raises(ValueError, match="controls: "):
+        Control(1, "explode")
+    with pytest.raises(ValueError, match="session_hosts='thread'"):
+        SessionRegistry(session_hosts="process", learner_factory=object)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
