@@ -20,10 +20,10 @@ STUDY = "study_path"
 CONTROL_DT = 0.01  # [s] the worlds' control step
 
 
-def _free_play(client) -> str:
+def _free_play(client, with_token: bool = False):
     r = client.post("/api/sessions", json={"scenario": "katana_pick_place", "start": True}, headers=EXP)
     assert r.status_code == 201, r.text
-    return r.json()["id"]
+    return (r.json()["id"], r.json()["participant_token"]) if with_token else r.json()["id"]
 
 
 def _status(client, sid: str) -> dict:
@@ -32,16 +32,24 @@ def _status(client, sid: str) -> dict:
 
 def test_sessions_created_through_the_app_run_in_their_own_processes(tmp_path):
     with studio(tmp_path, 0, session_hosts="process") as client:
-        a, b = _free_play(client), _free_play(client)
+        (a, token), b = _free_play(client, with_token=True), _free_play(client)
         pids = {sid: _status(client, sid)["host"]["pid"] for sid in (a, b)}
         assert len(set(pids.values())) == 2 and os.getpid() not in pids.values()
         for sid in (a, b):  # stepping in its host, its state pushed to the app
             wait_for(lambda sid=sid: _status(client, sid)["steps"] > 50, what=f"session {sid} to step")
             entry = client.app.state.registry.get(sid)
             assert entry.live.viewer_port and entry.live.viewer_key  # reached through the relay with its key
+        inputs, person = f"/api/sessions/{a}/inputs", {"Authorization": f"Bearer {token}"}
+        assert client.post(inputs, json={"kind": "show_card", "colour": "white"}, headers=person).status_code == 202
+        wait_for(lambda: _status(client, a)["card_shown"], 5.0, "the card, shown in the host's world")
+        grab = {"kind": "grab", "body": "katana_link5", "point": [3.0, 0.0, 0.5], "target": [3.0, 0.0, 0.5]}
+        r = client.post(inputs, json=grab, headers=person)  # refused in the app, by the host's rules and poses
+        assert r.status_code == 422 and "katana_link5" in r.text, r.text
         r = client.post(f"/api/sessions/{a}/pause", headers=EXP)  # controls answer at once, as in-process
         assert r.status_code == 200 and r.json()["status"]["state"] == "paused"
         assert client.post(f"/api/sessions/{a}/start", headers=EXP).json()["status"]["state"] == "running"
+        r = client.post(f"/api/sessions/{a}/ready", headers=EXP)  # free play has no rounds to start
+        assert r.status_code == 409 and "not paced" in r.json()["detail"], r.text
         r = client.post(f"/api/sessions/{b}/stop", headers=EXP)
         assert r.json()["status"]["state"] == "stopped"
         assert client.post(f"/api/sessions/{b}/pause", headers=EXP).status_code == 409

@@ -160,7 +160,8 @@ def participant_ready(who: Caller, entry: Entry):
     """A paced study session: start the round waiting for the participant (theirs, or the experimenter's)."""
     Authenticator.check_session(who, entry.id)
     ready = getattr(entry.live, "ready", None)
-    if ready is None or not entry.live.plan.paced:
+    plan = getattr(entry.live, "plan", None)  # free play has none (a HostedSession's is None)
+    if ready is None or plan is None or not plan.paced:
         raise SessionStateError(f"session {entry.id} is not paced by its participant: it has no rounds to start")
     if not entry.live.alive:
         raise SessionStateError(f"session {entry.id} is {entry.live.state}")
