@@ -4,8 +4,9 @@ It owns the session's world, learner, recorder and viewer (`LiveSession` or `Stu
 thread as in-process). Its main thread reads the app's messages and pushes a `Snapshot` every
 1/`snapshot_hz` s and right after each control; it never waits on the app. When the app's end of the
 pipe closes (the app died), it stops the session as a stop would, so the recording is closed and the
-row marked. SIGINT is ignored: a Ctrl-C in the app's terminal reaches the whole process group, and the
-app stops its hosts itself, in order.
+row marked; so does SIGTERM, and a session that ends by itself (a failure, the linger after its last
+episode) ends its host. SIGINT is ignored: a Ctrl-C in the app's terminal reaches the whole process
+group, and the app stops its hosts itself, in order.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import logging
 import os
 import signal
+import threading
 import time
 from typing import Any
 
@@ -20,6 +22,8 @@ from server.errors import SessionStateError
 from server.hosts.messages import Closed, Control, HostSpec, Note, Opened, OpenFailed, Snapshot, Submit
 
 log = logging.getLogger(__name__)
+
+ENDED = ("stopped", "failed")  # the session's thread is done: the host has nothing left to serve
 
 
 def build_session(spec: HostSpec):
@@ -41,6 +45,8 @@ def build_session(spec: HostSpec):
 def host_main(spec: HostSpec, conn) -> None:
     """The child's entry point (multiprocessing target)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    terminated = threading.Event()
+    signal.signal(signal.SIGTERM, lambda signum, frame: terminated.set())  # the loop then stops the session
     logging.basicConfig(level=logging.WARNING, format=f"host {spec.name} %(levelname)s %(name)s: %(message)s")
     try:
         live = build_session(spec).open()
@@ -54,7 +60,7 @@ def host_main(spec: HostSpec, conn) -> None:
             live.robot, live.rules, getattr(live, "record", None),
         )
     )  # fmt: skip
-    loop = _HostLoop(live, spec, conn)
+    loop = _HostLoop(live, spec, conn, terminated)
     try:
         loop.serve()
     finally:
@@ -68,17 +74,18 @@ def host_main(spec: HostSpec, conn) -> None:
 
 
 class _HostLoop:
-    def __init__(self, live, spec: HostSpec, conn):
-        self.live, self.conn = live, conn
+    def __init__(self, live, spec: HostSpec, conn, terminated: threading.Event):
+        self.live, self.conn, self.terminated = live, conn, terminated
         self.period = 1.0 / spec.snapshot_hz
         self.acked = 0  # the last control applied
         self.error: str | None = None  # the last control refused
 
     def serve(self) -> None:
-        """Until the app says stop or goes away: apply its messages, push snapshots."""
+        """Until the app says stop or goes away, SIGTERM, or the session ends by itself (a failure, the
+        linger after its last episode): apply the app's messages, push snapshots."""
         live, conn = self.live, self.conn
         due = 0.0
-        while True:
+        while not self.terminated.is_set() and live.state not in ENDED:
             if conn.poll(max(0.0, due - time.monotonic())):
                 try:
                     message = conn.recv()

@@ -123,15 +123,20 @@ class HostedSession:
             elif isinstance(message, Closed):
                 closed = True
                 break
-        self._closed.set()
-        if closed:
+        if closed:  # the host ended its session (a stop, or by itself): its last snapshot says how
+            with self._lock:
+                final = self._status.get("state")
+                if self._state not in ("stopped", "failed"):
+                    self._state = final if final in ("stopped", "failed") else "stopped"
+            self._closed.set()
             return
-        self.process.join(1.0)
+        self.process.join(0.5)  # the pipe ends as the process does: its exit code is there at once
         self.exitcode = self.process.exitcode
         with self._lock:
             if self._state not in ("stopped", "failed"):
                 self._state = "failed"
                 self.error = f"the session's host (pid {self.pid}) died, exit code {self.exitcode}"
+        self._closed.set()
         log.error("session %s: %s", self.name, self.error)
         if self._on_death is not None:
             try:
