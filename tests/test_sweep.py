@@ -180,14 +180,14 @@ def test_ray_sweep_on_two_nodes_equals_local_runs_and_survives_a_node_removed(so
 
 
 def _remove_mid_sweep(cluster, node, out: Path, removed: threading.Event) -> None:
-    """Once a seed has come back and two sessions run at once (one on each node), remove `node`."""
+    """Once a seed has come back and two sessions are recording at once (one on each node), remove `node`."""
     deadline = time.monotonic() + DEADLINE_S
     while time.monotonic() < deadline:
         if list(out.glob("seed-*/summary.json")):
             # SQLite's own connection: open_database here would open and close the file beside the driver's
             with contextlib.closing(sqlite3.connect(out / "dyad.db")) as con:
-                (running,) = con.execute("SELECT count(*) FROM sessions WHERE status = 'running'").fetchone()
-            if running == 2:
+                running = con.execute("SELECT mcap_path FROM sessions WHERE status = 'running'").fetchall()
+            if len(running) == 2 and all(Path(path).is_file() for (path,) in running):  # recordings begun
                 cluster.remove_node(node)
                 removed.set()
                 return
@@ -212,6 +212,12 @@ def test_claims_are_counted_by_the_results_scripts_checks():
     gaze = count_claims("gaze", [(0, {"greedy_policy": ["ST(human)", "ST(obj)"], "test_success_rate": 0.9,
                                       "test_success_ci95": [0.7, 0.97]})])  # fmt: skip
     assert all(e["holds_on"] == 1 for e in gaze["by_claim"].values()) and len(gaze["by_claim"]) == 2
+    pp = {"reproduction_accuracy": 1.0, "post_reversal_accuracy": 0.8, "reversal_rewards_to_switch": 2,
+          "states_near_pickup": 9, "states_between_boxes": 3}  # fmt: skip
+    held = {k: e["holds_on"] for k, e in count_claims("pick_and_place", [(0, pp)])["by_claim"].items()}
+    assert held == {"reproduction_accuracy ≥ 0.9": 1, "post_reversal_accuracy ≥ 0.9": 0,
+                    "reversal_rewards_to_switch ≤ 3": 1, "states_near_pickup > states_between_boxes": 1}  # fmt: skip
+    assert count_claims("demo", [(0, {})]) is None
 
 
 def test_seed_lists():
