@@ -7,7 +7,10 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import os
 import sqlite3
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -245,3 +248,21 @@ def test_bad_sweep_arguments_are_one_line_and_exit_2(args, says, tmp_path, capsy
     err = capsys.readouterr().err
     assert code == 2 and says in err and err.startswith("dyad run") and len(err.strip().splitlines()) == 1
     assert "Traceback" not in err and not out.exists()
+
+
+def _dyad(*args: str, **env: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "MUJOCO_GL": "egl", **env}
+    return subprocess.run([sys.executable, "-m", "server.cli", *args], capture_output=True, text=True, env=env)
+
+
+def test_the_command_line_runs_a_sweep_with_its_bar_and_says_no_opengl_before_writing(tmp_path):
+    proc = _dyad("run", PROTOCOL, "--seeds", "4", "--out", str(tmp_path / "cli"))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == f"sweep_demo: 1 seeds (1 ran); sweep in {tmp_path / 'cli'}/sweep.json"
+    assert "1/1" in proc.stderr and "3/3 episodes" in proc.stderr  # the bar: seeds, and episodes from the rows
+    assert _summary(tmp_path / "cli" / "seed-4")["seed"] == 4
+    again = _dyad("run", PROTOCOL, "--seeds", "4", "--out", str(tmp_path / "cli"), "--quiet")
+    assert "(1 skipped)" in again.stdout and again.stderr == ""
+    proc = _dyad("run", PROTOCOL, "--seeds", "0-1", "--out", str(tmp_path / "gl"), MUJOCO_GL="glfw")  # no display
+    assert proc.returncode == 2 and proc.stderr.startswith("dyad run: cannot render offscreen")
+    assert len(proc.stderr.splitlines()) == 1 and not (tmp_path / "gl").exists()

@@ -20,10 +20,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from sim.gl import check_rendering
 from studies.errors import StudiesError
 from studies.protocols.protocol import Protocol
 from studies.protocols.schedule import compile_schedule
-from studies.run.runner import check_seed, resolve_protocol
+from studies.run.runner import check_seed, resolve_protocol, world_config_for
 from studies.run.sweep_claims import count_claims, key_results
 from studies.storage.database import open_database
 
@@ -112,6 +113,8 @@ def run_sweep(
         from studies.run.sweep_ray import check_ray
 
         check_ray(address)  # Ray installed, the head answering: before anything is written
+    if address is None and world_config_for(protocol).render_cameras:
+        check_rendering()  # the seeds run on this machine: no OpenGL backend is said once, before any is written
     out.mkdir(parents=True, exist_ok=True)
     db = open_database(url)  # made (tables, schema) once here, before the seeds open it at once
     try:
