@@ -237,6 +237,8 @@ def test_seed_lists():
         (["--seeds", "1-2", "--engine", "foo"], "invalid choice: 'foo'"),
         (["--seeds", "1-2", "--engine", "ray", "--address", "127.0.0.1:1"], "no Ray head answers there"),
         (["--seed", "1", "--engine", "ray"], "--engine: only with --seeds"),
+        (["--seeds", "1", "--database", "sqlite://"], "in-memory SQLite database cannot be shared"),
+        (["--seeds", "1", "--database", "no url"], "--database must be a URL"),
     ],
 )
 def test_bad_sweep_arguments_are_one_line_and_exit_2(args, says, tmp_path, capsys):

@@ -68,6 +68,25 @@ def default_database(out: str | Path) -> str:
     return f"sqlite:///{(Path(out) / 'dyad.db').resolve()}"
 
 
+def absolute_database(url: str) -> str:
+    """A relative SQLite file made absolute: the seeds' processes (Ray's workers) may not share our cwd."""
+    from sqlalchemy import make_url
+    from sqlalchemy.exc import ArgumentError
+
+    try:
+        parsed = make_url(url)
+    except ArgumentError as exc:
+        raise StudiesError(f"--database must be a URL (sqlite:///FILE, postgresql://...), not {url!r}") from exc
+    name = parsed.database
+    if parsed.get_backend_name() != "sqlite":
+        return url
+    if name in (None, "", ":memory:"):
+        raise StudiesError("--database: an in-memory SQLite database cannot be shared by a sweep's processes")
+    if Path(name).is_absolute():
+        return url
+    return parsed.set(database=str(Path(name).resolve())).render_as_string(hide_password=False)
+
+
 def finished_summary(folder: Path, protocol: Protocol) -> dict[str, Any] | None:
     """The seed's summary.json when it finished this protocol (same hash), else None."""
     try:
@@ -108,7 +127,7 @@ def run_sweep(
     is_file = protocol.source is not None and Path(protocol_ref).is_file()
     ref = str(Path(protocol_ref).resolve()) if is_file else protocol_ref  # the same file from any process
     out = Path(out).resolve()
-    url = database or default_database(out)
+    url = absolute_database(database) if database else default_database(out)
     if engine == "ray":
         from studies.run.sweep_ray import check_ray
 
