@@ -124,12 +124,24 @@ def create_session(base: str, app, body: dict, headers: dict) -> tuple[dict, obj
     return created, app.state.registry.get(created["id"]).live
 
 
+def uncover(page, x: float, y: float) -> None:
+    """A person who wants to take what lies under viser's floating control panel minimises the panel
+    first (its "Minimize panel" button): afterwards the point (x, y) shows the scene's canvas."""
+    on_canvas = "([x, y]) => { const e = document.elementFromPoint(x, y); return !!e && e.tagName === 'CANVAS'; }"
+    if page.evaluate(on_canvas, [x, y]):
+        return
+    page.locator('[aria-label="Minimize panel"]').first.click()
+    page.wait_for_function(on_canvas, arg=[x, y], timeout=10_000)
+
+
 def drag(page, start, goals, steps: int = 30, pause: float = 0.04, until=None) -> None:
     """Mouse down at `start` (pixels), move through each goal in `steps` steps, keep the button down.
+    What lies under the control panel is uncovered first (`uncover`).
 
     `until()`, when given, is asked after every move: once it holds the hand stops where it is, as a
     person watching the object stops once it is where they want it (on a slow machine each move of the
     browser's mouse takes longer, and a blind path would carry the object further than they meant)."""
+    uncover(page, *start)
     page.mouse.move(*start)
     page.mouse.down()
     here = np.asarray(start, float)
