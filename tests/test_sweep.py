@@ -74,7 +74,7 @@ def solo(tmp_path_factory):
     for seed in range(4):
         folder = root / f"s{seed}"
         summary = run_protocol(PROTOCOL, seed, folder, progress=False)
-        runs[seed] = (summary, recorded(folder / "dyad.db", folder))
+        runs[seed] = (summary, recorded(folder / "dyad.db", folder), (folder / "summary.json").read_bytes())
     return runs
 
 
@@ -88,7 +88,8 @@ def assert_equals_solo(out: Path, seeds: list[int], solo) -> None:
     with contextlib.closing(sqlite3.connect(out / "dyad.db")) as con:  # many writers, one intact database
         assert con.execute("PRAGMA integrity_check").fetchall() == [("ok",)]
     for seed in seeds:
-        summary, rows = solo[seed]
+        summary, rows, text = solo[seed]
+        assert (out / f"seed-{seed}" / "summary.json").read_bytes() == text  # byte for byte
         assert _summary(out / f"seed-{seed}") == summary
         mine = recorded(out / "dyad.db", out / f"seed-{seed}")
         assert [r[0] for r in mine] == ["P01", "P02", "P03"]
