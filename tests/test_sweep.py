@@ -24,7 +24,7 @@ from studies.recording.reader import SessionReader
 from studies.recording.salvage import is_finished
 from studies.run.runner import run_protocol
 from studies.run.sweep import parse_seeds, run_sweep
-from studies.run.sweep_claims import count_claims
+from studies.run.sweep_claims import CLAIM_CHECKS, claim_check, count_claims
 from studies.storage.database import open_database
 from studies.storage.models import Episode, Participant, StudySession
 
@@ -222,6 +222,18 @@ def test_claims_are_counted_by_the_results_scripts_checks():
     assert held == {"reproduction_accuracy ≥ 0.9": 1, "post_reversal_accuracy ≥ 0.9": 0,
                     "reversal_rewards_to_switch ≤ 3": 1, "states_near_pickup > states_between_boxes": 1}  # fmt: skip
     assert count_claims("demo", [(0, {})]) is None
+
+
+@pytest.mark.parametrize("protocol", sorted(CLAIM_CHECKS))
+def test_every_claim_check_is_a_results_scripts_function_of_a_protocol_with_key_results(protocol):
+    from studies.protocols.protocol import list_protocols
+    from studies.results.summary import KEY_RESULTS
+
+    check = claim_check(protocol)
+    assert protocol in list_protocols() and protocol in KEY_RESULTS
+    assert check.__module__ == CLAIM_CHECKS[protocol].split(":")[0] and check.__module__.startswith("studies.results.")
+    empty = count_claims(protocol, [(0, {})])  # a summary without the results: counted, never a crash
+    assert empty["unreadable_seeds"] == [0] or all(e["holds_on"] == 0 for e in empty["by_claim"].values())
 
 
 def test_seed_lists():

@@ -55,7 +55,7 @@ def count_claims(protocol_name: str, summaries: list[tuple[int, dict[str, Any]]]
     for seed, summary in summaries:
         try:
             verdicts = check(summary)
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, AttributeError):
             unreadable.append(seed)
             continue
         for name, holds in verdicts.items():
