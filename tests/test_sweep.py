@@ -236,6 +236,17 @@ def test_every_claim_check_is_a_results_scripts_function_of_a_protocol_with_key_
     assert empty["unreadable_seeds"] == [0] or all(e["holds_on"] == 0 for e in empty["by_claim"].values())
 
 
+def test_the_results_scripts_seed_runs_use_the_pool_and_leave_a_failed_run_out(solo, tmp_path, capsys):
+    from studies.run.seed_runs import run_seeds
+
+    runs = [(PROTOCOL, 1, tmp_path / "a"), (PROTOCOL, 0, tmp_path / "b"), ("no_such_protocol", 0, tmp_path / "c")]
+    walls = run_seeds(runs, jobs=2)
+    assert set(walls) == {tmp_path / "a", tmp_path / "b"} and all(w > 0 for w in walls.values())
+    assert _summary(tmp_path / "a") == solo[1][0] and _summary(tmp_path / "b") == solo[0][0]
+    assert recorded(tmp_path / "a" / "dyad.db", tmp_path / "a") == solo[1][1]  # each folder its own database
+    assert "unknown protocol 'no_such_protocol'" in capsys.readouterr().err
+
+
 def test_seed_lists():
     assert parse_seeds("0-3") == [0, 1, 2, 3]
     assert parse_seeds("0,3,5-7,3") == [0, 3, 5, 6, 7]
