@@ -28,6 +28,7 @@ from server.errors import (
     SessionStateError,
 )
 from server.live.registry import SessionNotFoundError, SessionRegistry
+from server.live.unstarted import watching as watching_unstarted
 from server.redaction import without_paths
 from server.routes import study_path, telemetry
 from server.routes.dashboard import router as dashboard_router
@@ -91,7 +92,8 @@ def create_app(
                 app.state.demo = (entry, participant_token)
             if on_ready is not None:
                 on_ready(app)
-            yield
+            async with watching_unstarted(sessions, settings.unstarted_timeout_s):  # server/live/unstarted.py
+                yield
         finally:
             await asyncio.to_thread(sessions.close_all)
             await asyncio.to_thread(app.state.reviews.close_all)

@@ -20,6 +20,16 @@ from studies.storage.private_files import private_dir
 
 TOKEN_FILE = "experimenter_token"
 TOKEN_BYTES = 32  # 256 bits from `secrets`
+# What one live study session costs, measured (docs/benchmarks.md "Session cost"): a fraction of a core.
+SESSION_CORE_FRACTION = 0.09
+CPU_HEADROOM = 0.7  # of each core, for the app, the relays and what else the machine runs
+
+
+def default_max_live_sessions(cpus: int | None = None) -> int:
+    """floor(cores × CPU_HEADROOM / SESSION_CORE_FRACTION), within 1..64: the sessions the cores hold on time."""
+    if cpus is None:
+        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(64, int(cpus * CPU_HEADROOM / SESSION_CORE_FRACTION)))
 
 
 class Settings(BaseSettings):
@@ -34,7 +44,11 @@ class Settings(BaseSettings):
     allowed_origins: list[str] = Field(default_factory=list)
     public_url: str | None = None  # how participants reach the app (for printed links), e.g. https://lab.example
     viser_port_start: int = Field(8100, ge=0, le=65535)  # each live session's viser server takes the next free port
-    max_live_sessions: int = Field(4, ge=1, le=64)  # a session steps a world in real time on a shared CPU
+    # A session steps a world in real time on a shared CPU: by default as many as the cores hold
+    # (`default_max_live_sessions`, docs/benchmarks.md "Session cost").
+    max_live_sessions: int = Field(4, ge=1, le=64)
+    unstarted_timeout_s: float = Field(600.0, gt=0)  # a session created but not started this long is stopped
+    connection_messages_per_s: int = Field(240, ge=1, le=100_000)  # from one websocket (inputs, viewer relay)
     input_queue_size: int = Field(256, ge=8, le=100_000)
     # Where each live session runs: "process", a session host of its own (a crash or kill -9 fails that
     # session alone); "thread", in the app's process (docs/studies.md "Session hosts").
@@ -54,6 +68,14 @@ class Settings(BaseSettings):
     telemetry_min_fps: float | None = Field(10.0, ge=0)
     telemetry_idle_fraction: float | None = Field(0.5, ge=0, le=1)
     telemetry_min_inputs: int | None = Field(1, ge=0)
+
+    @model_validator(mode="after")
+    def _default_max_live_sessions(self) -> Settings:
+        if "max_live_sessions" not in self.model_fields_set:
+            # Sessions that are threads of the app's process share one interpreter lock: one core.
+            cores = 1 if getattr(self, "session_hosts", "process") == "thread" else None
+            self.max_live_sessions = default_max_live_sessions(cores)
+        return self
 
     @model_validator(mode="after")
     def _default_database(self) -> Settings:

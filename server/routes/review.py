@@ -73,7 +73,9 @@ async def review_socket(websocket: WebSocket, session_id: int, view: str):
     if viewer is None:
         return await deny(websocket, 404, f"this review of session {session_id} is not open: load /review/{session_id}")
     try:
-        await relay(websocket, viewer.port, key=viewer.viewer_key)  # the reviewer drives the timeline: not watch-only
+        per_s = websocket.app.state.settings.connection_messages_per_s
+        # The reviewer drives the timeline: not watch-only.
+        await relay(websocket, viewer.port, key=viewer.viewer_key, messages_per_s=per_s)
     finally:
         asyncio.get_running_loop().create_task(_close_when_left(reviews, view, viewer))
 

@@ -26,6 +26,7 @@ from server.schemas import (
     SessionStatus,
     clean_errors,
 )
+from server.viewer.message_rate import POLICY_VIOLATION, MessageRate
 from server.viewer.relay import deny, origin_allowed
 from sim.errors import InvalidInputError
 from sim.scenarios import SCENARIOS
@@ -214,19 +215,27 @@ async def inputs_socket(websocket: WebSocket, session_id: str):
     if not origin_allowed(websocket, app.state.settings.allowed_origins):
         return await deny(websocket, 403, "origin not allowed")
     await websocket.accept()
+    rate = MessageRate(app.state.settings.connection_messages_per_s)  # this connection's limit
     while True:
         message = await websocket.receive()
         if message["type"] == "websocket.disconnect":
             return
-        reply = _ws_reply(entry, message.get("text") if message.get("text") is not None else message.get("bytes"))
+        reply = _ws_reply(entry, message.get("text") if message.get("text") is not None else message.get("bytes"), rate)
+        if rate.flooding:
+            return await websocket.close(POLICY_VIOLATION, f"more than {rate.per_s:g} inputs a second")
         await websocket.send_text(json.dumps(reply))
 
 
-def _ws_reply(entry: SessionEntry, raw) -> dict:
+def _ws_reply(entry: SessionEntry, raw, rate: MessageRate | None = None) -> dict:
+    """The answer to one inputs-websocket message. Over the connection's `rate`, a drag is dropped (429: a
+    newer one supersedes it); a grab, release or other input passes, as the input queue never loses one."""
     if raw is None or len(raw) > WS_MAX_MESSAGE:
         return {"accepted": False, "status": 422, "detail": f"send one JSON input of at most {WS_MAX_MESSAGE} bytes"}
     try:
         event = _input_adapter.validate_json(raw).to_input()
+        if rate is not None and not rate.admit(event.kind == "drag"):
+            detail = f"more than {rate.per_s:g} inputs a second on this connection: drag dropped"
+            return {"accepted": False, "status": 429, "kind": event.kind, "detail": detail}
         return {"accepted": _submit(entry, event), "status": 202, "kind": event.kind}
     except ValidationError as exc:
         return {"accepted": False, "status": 422, "detail": clean_errors(exc.errors(include_input=False))}

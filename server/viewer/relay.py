@@ -29,7 +29,10 @@ from fastapi.responses import HTMLResponse
 from starlette.responses import JSONResponse
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
+from server.viewer.message_rate import POLICY_VIOLATION, MessageRate
+
 log = logging.getLogger(__name__)
+DEFAULT_MESSAGES_PER_S = 240.0  # a browser's frames a second on one connection (Settings.connection_messages_per_s)
 
 # Runs before viser's client reads the URL: always (re)sets `websocket` to this session's relay, so a
 # link cannot point a participant's client at some other server.
@@ -104,8 +107,8 @@ WATCH_ONLY_MESSAGES = frozenset(
 )
 
 
-def viser_message_type(data: bytes | None) -> str | None:
-    """The `type` of one client → server viser frame, or None when it is not one."""
+def viser_message(data: bytes | None) -> dict | None:
+    """One client → server viser frame decoded (a msgpack map), or None when it is not one."""
     import msgspec
 
     if not data:
@@ -114,18 +117,36 @@ def viser_message_type(data: bytes | None) -> str | None:
         decoded = msgspec.msgpack.decode(data)
     except (msgspec.DecodeError, ValueError, TypeError):
         return None
-    kind = decoded.get("type") if isinstance(decoded, dict) else None
+    return decoded if isinstance(decoded, dict) else None
+
+
+def viser_message_type(data: bytes | None) -> str | None:
+    """The `type` of one client → server viser frame, or None when it is not one."""
+    decoded = viser_message(data)
+    kind = decoded.get("type") if decoded is not None else None
     return kind if isinstance(kind, str) else None
 
 
-class RelayCounts:
-    """What one relayed connection carried: frames each way, and the watcher's frames dropped (by type)."""
+def supersedable(data: bytes | None) -> bool:
+    """A frame a newer one of its kind replaces (a drag update, a camera move): dropped over the rate limit.
+    A drag's start and end, clicks and GUI changes are not: they pass even over the limit."""
+    decoded = viser_message(data)
+    if decoded is None:
+        return False
+    kind = decoded.get("type")
+    return kind == "ViewerCameraMessage" or (kind == "SceneNodeDragMessage" and decoded.get("phase") == "update")
 
-    __slots__ = ("to_viser", "to_browser", "dropped")
+
+class RelayCounts:
+    """What one relayed connection carried: frames each way, the watcher's frames dropped (by type), and
+    the browser's frames over its rate limit (`rate`, a MessageRate: dropped, passed over)."""
+
+    __slots__ = ("to_viser", "to_browser", "dropped", "rate")
 
     def __init__(self) -> None:
         self.to_viser = self.to_browser = 0
         self.dropped: dict[str, int] = {}
+        self.rate: MessageRate | None = None
 
 
 async def relay(
@@ -134,13 +155,18 @@ async def relay(
     watch_only: bool = False,
     counts: RelayCounts | None = None,
     key: str | None = None,
+    messages_per_s: float = DEFAULT_MESSAGES_PER_S,
 ) -> None:
     """Connect to the viser server on 127.0.0.1:port with the browser's subprotocol, then pump frames.
 
     `watch_only` (an experimenter's connection): only WATCH_ONLY_MESSAGES go on to viser. `key`: the
-    session's viewer key, sent in the handshake (`server.viewer.viewer_key`).
+    session's viewer key, sent in the handshake (`server.viewer.viewer_key`). `messages_per_s`: the
+    browser's frames a second passed on (`MessageRate`: drag updates and camera moves over it dropped; a
+    connection flooding far over it closed with 1008).
     """
     counts = counts if counts is not None else RelayCounts()
+    rate = counts.rate = MessageRate(messages_per_s)
+    closing: list[tuple[int, str]] = []  # the close this relay decided on (a flood), else upstream's
     from websockets import Subprotocol
     from websockets.asyncio.client import connect
     from websockets.exceptions import WebSocketException
@@ -175,6 +201,11 @@ async def relay(
                     key = kind or "(not a viser message)"
                     counts.dropped[key] = counts.dropped.get(key, 0) + 1
                     continue
+            if not rate.admit(lambda data=data: supersedable(data)):
+                continue
+            if rate.flooding:
+                closing.append((POLICY_VIOLATION, f"more than {rate.per_s:g} messages a second"))
+                return
             counts.to_viser += 1
             await upstream.send(data if data is not None else message.get("text", ""))
 
@@ -197,6 +228,8 @@ async def relay(
                 await task
         code = upstream.close_code or 1001
         reason = upstream.close_reason or ""
+        if closing:
+            code, reason = closing[0]
         await upstream.close()
         with contextlib.suppress(RuntimeError, WebSocketDisconnect, Exception):
             await websocket.close(code=code if code != 1006 else 1001, reason=reason)
@@ -253,9 +286,12 @@ async def viewer_socket(websocket: WebSocket, session_id: str):
     relays = getattr(websocket.app.state, "participant_relays", None)  # server/routes/telemetry.py's
     if not watch_only and relays is not None:  # the participant's frames, for their telemetry: a few ints a connection
         relays.setdefault(session_id, []).append(counts)
-    await relay(websocket, port, watch_only=watch_only, counts=counts, key=entry.live.viewer_key)
+    per_s = websocket.app.state.settings.connection_messages_per_s
+    await relay(websocket, port, watch_only=watch_only, counts=counts, key=entry.live.viewer_key, messages_per_s=per_s)
     if counts.dropped:
         log.info("viewer relay, session %s: dropped the watcher's %s", session_id, counts.dropped)
+    if counts.rate.dropped or counts.rate.over:
+        log.info("viewer relay, session %s: over %g frames a second: %s", session_id, per_s, counts.rate.counts())
 
 
 # The token is in the page's URL: keep it out of other sites' Referer headers and out of caches.

@@ -1,0 +1,219 @@
+"""Flow control: one client's flood of inputs leaves every other session on time and the API quick, and
+sessions created but never started time out and free their slot.
+
+`dyad serve` (uvicorn, as a lab runs it) with two started free-play sessions: 2,000 drags as fast as a
+script sends them on one session's inputs websocket, then on its relayed viewer websocket, while the
+other session's late-step count and `/api/health` are watched; and a third session nobody starts.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import statistics
+import subprocess
+import threading
+import time
+
+import httpx
+import msgspec
+import pytest
+from test_cli import DYAD, bare_env, free_port
+from waiting import wait_for
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
+
+from server.viewer.message_rate import CLOSE_FACTOR, POLICY_VIOLATION, MessageRate
+
+TOKEN = "experimenter-token-for-the-flow-control-tests"
+EXP = {"Authorization": f"Bearer {TOKEN}"}
+UNSTARTED_S = 3.0  # the studio's unstarted_timeout_s here
+FLOOD = 2000  # drags
+WINDOW_STEPS = 150  # the other session's control steps watched in each window (1.5 s)
+
+
+# -- the limit on its own ----------------------------------------------------------------------------------
+class Clock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def test_the_rate_drops_supersedable_messages_over_the_limit_never_others_and_flags_a_flood():
+    clock = Clock()
+    rate = MessageRate(40, clock=clock)
+    assert all(rate.admit(True) for _ in range(10))  # a burst of a quarter second's worth
+    assert not rate.admit(True) and rate.admit(False)  # over: a drag update dropped, a release passes
+    assert rate.counts() == {"passed": 11, "dropped": 1, "over": 1}
+    clock.t += 0.125  # an eighth of a second refills 5
+    assert sum(rate.admit(True) for _ in range(10)) == 5
+    assert not rate.flooding
+    for _ in range(int(CLOSE_FACTOR * 40)):
+        rate.admit(True)
+    assert rate.flooding  # far over its limit within one second
+    clock.t += 1.0  # a second later the bucket is full again, and the window new
+    assert rate.admit(True) and not rate.flooding
+    with pytest.raises(ValueError, match="positive"):
+        MessageRate(0)
+
+
+# -- the studio ---------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def studio(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("studio")
+    (tmp / "work").mkdir()
+    (tmp / "home").mkdir()
+    port = free_port()
+    env = bare_env(
+        tmp / "home", DYAD_EXPERIMENTER_TOKEN=TOKEN, DYAD_VISER_PORT_START=str(free_port()),
+        DYAD_UNSTARTED_TIMEOUT_S=str(UNSTARTED_S),
+    )  # fmt: skip
+    args = [str(DYAD), "serve", "--port", str(port), "--data", "data"]
+    with open(tmp / "stdout.txt", "w") as out, open(tmp / "stderr.txt", "w") as err:
+        proc = subprocess.Popen(args, cwd=tmp / "work", env=env, stdout=out, stderr=err)
+    base = f"http://127.0.0.1:{port}"
+
+    def up() -> bool:
+        assert proc.poll() is None, (tmp / "stderr.txt").read_text()
+        try:
+            return httpx.get(f"{base}/api/health", timeout=2).status_code == 200
+        except httpx.TransportError:
+            return False
+
+    try:
+        wait_for(up, 120, "dyad serve", every=0.2)
+        yield base
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def create(base: str, start: bool = True) -> dict:
+    r = httpx.post(
+        f"{base}/api/sessions", headers=EXP, json={"scenario": "katana_pick_place", "start": start}, timeout=60
+    )
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+def status(base: str, sid: str) -> dict:
+    return httpx.get(f"{base}/api/sessions/{sid}", headers=EXP, timeout=10).json()["status"]
+
+
+@pytest.fixture(scope="module")
+def two(studio):
+    return create(studio), create(studio)
+
+
+def watch_other(base: str, other: str, flood: threading.Thread | None) -> tuple[int, int, list[float]]:
+    """(steps, late steps) of `other` over WINDOW_STEPS of its steps, and the health answers' times [s]
+    meanwhile, until the flood (a thread) is over too."""
+    first = status(base, other)
+    health: list[float] = []
+
+    def window_done() -> bool:
+        t0 = time.perf_counter()
+        r = httpx.get(f"{base}/api/health", timeout=2)
+        health.append(time.perf_counter() - t0)
+        assert r.status_code == 200
+        flooding = flood is not None and flood.is_alive()
+        return not flooding and status(base, other)["steps"] - first["steps"] >= WINDOW_STEPS
+
+    wait_for(window_done, 60, f"{WINDOW_STEPS} steps of the other session", every=0.01)
+    last = status(base, other)
+    return last["steps"] - first["steps"], last["late_steps"] - first["late_steps"], health
+
+
+def assert_on_time(base, other, flood, replies_or_close) -> None:
+    steps0, late0, _ = watch_other(base, other, None)  # the same window without a flood
+    flood.start()
+    steps, late, health = watch_other(base, other, flood)
+    flood.join()
+    assert replies_or_close, "the flood got no answer"
+    assert late <= late0 + max(5, 0.03 * steps), (
+        f"{late} late of {steps} steps in the flood, {late0} of {steps0} before"
+    )
+    assert statistics.median(health) < 0.1 and max(health) < 2.0, f"health answered in {sorted(health)[-5:]} s"
+
+
+def test_a_flood_of_drags_on_the_inputs_websocket_is_limited_and_leaves_others_on_time(studio, two):
+    flooded, other = two
+    url = studio.replace("http", "ws") + f"/api/sessions/{flooded['id']}/inputs/ws?token={flooded['participant_token']}"
+    replies: list[dict] = []
+    closed: list[int] = []
+
+    def flood() -> None:
+        with connect(url, max_queue=None) as ws:
+            drag = json.dumps({"kind": "drag", "target": [0.4, 0.1, 0.9]})
+            with contextlib.suppress(ConnectionClosed):  # closed by the studio midway
+                for _ in range(FLOOD):
+                    ws.send(drag)
+            try:
+                while True:  # the answers it sent, then its close
+                    replies.append(json.loads(ws.recv(timeout=10)))
+            except ConnectionClosed as exc:
+                closed.append(exc.rcvd.code if exc.rcvd is not None else None)
+
+    assert_on_time(studio, other["id"], threading.Thread(target=flood), replies)
+    accepted = sum(r["status"] == 202 for r in replies)
+    dropped = sum(r["status"] == 429 for r in replies)
+    assert closed == [POLICY_VIOLATION], closed  # far over its limit: closed, 1008
+    assert 0 < accepted <= 240 and dropped > 0, (accepted, dropped)  # the limit's burst (60) passed, then drops
+    assert len(replies) < FLOOD
+    # The session itself was not harmed: it steps, and a new connection sends again.
+    assert status(studio, flooded["id"])["state"] == "running"
+    with connect(url) as ws:
+        ws.send(json.dumps({"kind": "drag", "target": [0.4, 0.1, 0.9]}))
+        assert json.loads(ws.recv(timeout=10))["status"] == 202
+
+
+def drag_update(target) -> bytes:
+    return msgspec.msgpack.encode(
+        {
+            "type": "SceneNodeDragMessage", "phase": "update", "name": "/grabbable/sphere", "instance_index": 0,
+            "start_position": [0.4, 0.1, 0.9], "start_screen_pos": [0.5, 0.5], "end_position": list(target),
+            "end_screen_pos": [0.5, 0.5], "button": "left", "modifier": None, "owner": "",
+        }
+    )  # fmt: skip
+
+
+def test_a_flood_on_the_relayed_viewer_websocket_is_closed_and_leaves_others_on_time(studio, two):
+    flooded, other = two
+    url = studio.replace("http", "ws") + f"/s/{flooded['id']}/ws?token={flooded['participant_token']}"
+    closed: list[int] = []
+
+    def flood() -> None:
+        with connect(url, subprotocols=["viser-v1.1.1"], max_queue=None, max_size=None) as ws:
+            frame = drag_update((0.4, 0.2, 0.9))
+            with contextlib.suppress(ConnectionClosed):
+                for _ in range(FLOOD):
+                    ws.send(frame)
+            try:
+                while True:
+                    ws.recv(timeout=10)
+            except ConnectionClosed as exc:
+                closed.append(exc.rcvd.code if exc.rcvd is not None else None)
+
+    assert_on_time(studio, other["id"], threading.Thread(target=flood), closed)
+    assert closed == [POLICY_VIOLATION], closed
+    with connect(url, subprotocols=["viser-v1.1.1"], max_size=None) as ws:  # the participant's reload works
+        assert len(ws.recv(timeout=10)) > 0
+
+
+def test_a_session_nobody_starts_times_out_and_frees_its_slot(studio, two):
+    idle = create(studio, start=False)
+    before = httpx.get(f"{studio}/api/health").json()["live_sessions"]
+    assert status(studio, idle["id"])["state"] == "ready"
+    wait_for(
+        lambda: status(studio, idle["id"])["state"] == "stopped", UNSTARTED_S + 15, "the unstarted session to stop"
+    )
+    assert httpx.get(f"{studio}/api/health").json()["live_sessions"] == before - 1
+    assert all(status(studio, s["id"])["state"] == "running" for s in two)  # started ones are never touched
+    page = httpx.get(f"{studio}/s/{idle['id']}", params={"token": idle["participant_token"]})
+    assert page.status_code == 410
