@@ -20,8 +20,9 @@ from studies.storage.private_files import private_dir
 
 TOKEN_FILE = "experimenter_token"
 TOKEN_BYTES = 32  # 256 bits from `secrets`
-# What one live study session costs, measured (docs/benchmarks.md "Session cost"): a fraction of a core.
-SESSION_CORE_FRACTION = 0.09
+# What one live study session costs, measured (benchmarks/bench_session_cost.py, docs/benchmarks.md
+# "Session cost": pick_and_place with its learner, cameras, recording and a relayed viewer): of a core.
+SESSION_CORE_FRACTION = 0.11
 CPU_HEADROOM = 0.7  # of each core, for the app, the relays and what else the machine runs
 
 

@@ -3,7 +3,8 @@
 `viewer_page` is viser's own single-file client (from the installed package) with one script added in
 front of it that points the client's websocket (`?websocket=`) at this app's relay for the session,
 carrying the page's token. `relay` then pumps frames both ways between the browser and the session's
-viser server on 127.0.0.1, after the app has checked the token and the Origin.
+viser server (on 127.0.0.1, or where its session host has it), after the app has checked the token and
+the Origin, presenting the session's viewer key (`server.viewer.viewer_key`), which no one else holds.
 
 An experimenter watching a participant's session must not drive it: their connection is relayed
 `watch_only`, which passes on only the client → server messages in WATCH_ONLY_MESSAGES (the viewer's
@@ -156,8 +157,10 @@ async def relay(
     counts: RelayCounts | None = None,
     key: str | None = None,
     messages_per_s: float = DEFAULT_MESSAGES_PER_S,
+    host: str = "127.0.0.1",
 ) -> None:
-    """Connect to the viser server on 127.0.0.1:port with the browser's subprotocol, then pump frames.
+    """Connect to the viser server on host:port (a session host's viewer) with the browser's subprotocol,
+    then pump frames.
 
     `watch_only` (an experimenter's connection): only WATCH_ONLY_MESSAGES go on to viser. `key`: the
     session's viewer key, sent in the handshake (`server.viewer.viewer_key`). `messages_per_s`: the
@@ -176,7 +179,7 @@ async def relay(
     offered = websocket.scope.get("subprotocols") or []
     try:
         upstream = await connect(
-            f"ws://127.0.0.1:{port}",
+            f"ws://{host}:{port}",
             subprotocols=[Subprotocol(p) for p in offered] or None,
             additional_headers=key_headers(key),
             max_size=None,
@@ -287,7 +290,9 @@ async def viewer_socket(websocket: WebSocket, session_id: str):
     if not watch_only and relays is not None:  # the participant's frames, for their telemetry: a few ints a connection
         relays.setdefault(session_id, []).append(counts)
     per_s = websocket.app.state.settings.connection_messages_per_s
-    await relay(websocket, port, watch_only=watch_only, counts=counts, key=entry.live.viewer_key, messages_per_s=per_s)
+    host = getattr(entry.live, "viewer_host", "127.0.0.1")  # where the session's host has its viewer
+    key = entry.live.viewer_key
+    await relay(websocket, port, watch_only=watch_only, counts=counts, key=key, messages_per_s=per_s, host=host)
     if counts.dropped:
         log.info("viewer relay, session %s: dropped the watcher's %s", session_id, counts.dropped)
     if counts.rate.dropped or counts.rate.over:
