@@ -65,7 +65,11 @@ def at_rest(live, still_m: float = 0.002, over_s: float = 0.2):
 @pytest.fixture(scope="module")
 def studio():
     with serve_studio(
-        experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), protocol_dir=PROTOCOLS, viser_port_start=0
+        experimenter_token=TOKEN,
+        data_dir=tempfile.mkdtemp(),
+        protocol_dir=PROTOCOLS,
+        viser_port_start=0,
+        session_hosts="thread",  # it sets the camera on the in-process viewer
     ) as served:
         yield served
 

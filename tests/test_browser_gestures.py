@@ -56,7 +56,11 @@ def on_drag_plane(grab, goal_xy, camera) -> np.ndarray:
 @pytest.fixture(scope="module")
 def studio():
     with serve_studio(
-        experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), protocol_dir=PROTOCOLS, viser_port_start=0
+        experimenter_token=TOKEN,
+        data_dir=tempfile.mkdtemp(),
+        protocol_dir=PROTOCOLS,
+        viser_port_start=0,
+        session_hosts="thread",  # it sets the camera on the in-process viewer
     ) as served:
         yield served
 

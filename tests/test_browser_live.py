@@ -28,7 +28,10 @@ pytestmark = BROWSER_MARKS
 @pytest.fixture(scope="module")
 def studio():
     """(base URL, app) of a real uvicorn serving the studio; stopped when the module ends."""
-    with serve_studio(experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), viser_port_start=0) as served:
+    # session_hosts: the test sets the camera on the in-process viewer and reads its camera images
+    with serve_studio(
+        experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), viser_port_start=0, session_hosts="thread"
+    ) as served:
         yield served
 
 

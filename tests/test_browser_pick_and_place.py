@@ -94,7 +94,11 @@ def studio():
     (data / "protocols").mkdir()
     (data / "protocols" / "pick_and_place_live.toml").write_text(PROTOCOL)
     with serve_studio(
-        experimenter_token=TOKEN, data_dir=data, protocol_dir=data / "protocols", viser_port_start=0
+        experimenter_token=TOKEN,
+        data_dir=data,
+        protocol_dir=data / "protocols",
+        viser_port_start=0,
+        session_hosts="thread",  # it reads the in-process learner and viewer
     ) as served:
         yield served
 

@@ -81,7 +81,9 @@ def data(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def app(data):
-    settings = Settings(experimenter_token=TOKEN, data_dir=data, protocol_dir=data / "protocols", viser_port_start=0)
+    # session_hosts: the tests read the in-process viewer and make the learner fail in this process
+    settings = Settings(experimenter_token=TOKEN, data_dir=data, protocol_dir=data / "protocols", viser_port_start=0,
+                        session_hosts="thread")  # fmt: skip
     return create_app(settings)
 
 
@@ -316,7 +318,7 @@ def test_an_experimenter_watches_through_the_relay_but_cannot_drive(client, app)
 
 
 def test_the_served_demo_is_a_paced_study_session_of_the_demo_protocol(tmp_path):
-    settings = Settings(experimenter_token=TOKEN, data_dir=tmp_path, viser_port_start=0)
+    settings = Settings(experimenter_token=TOKEN, data_dir=tmp_path, viser_port_start=0, session_hosts="thread")
     with TestClient(create_app(settings, demo_protocol="demo")) as c:
         entry, token = c.app.state.demo
         assert entry.protocol == "demo" and entry.participant == "P01"

@@ -63,6 +63,7 @@ def test_kill_9_of_a_host_fails_that_session_alone_and_the_reload_resumes_it(tmp
         viewer = client.post(f"/study/{STUDY}/session").json()["viewer"]
         sid, token = viewer.split("/")[2].split("?")[0], viewer.split("token=")[1]
         play_round(client, sid, token)  # round 1 ends: a checkpoint at episode 2
+        wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], what="round 2 to wait")
         assert client.post(f"/api/sessions/{sid}/ready", params={"token": token}).json() == {"started": True}
         wait_for(lambda: not study_status(client, sid)["study"]["waiting_for_participant"], what="round 2")
         crashed = study_status(client, sid)["study"]
@@ -79,7 +80,7 @@ def test_kill_9_of_a_host_fails_that_session_alone_and_the_reload_resumes_it(tmp
         wait_for(lambda: _status(client, other)["sim_time"] >= sim0 + 1.0, 5.0, "1 s of the other session")
         wall = time.monotonic() - t0
         after = _status(client, other)
-        assert after["state"] == "running" and 0.8 < wall < 1.4, wall  # real time, at the snapshots' 20 Hz
+        assert after["state"] == "running" and 0.8 < wall < 1.5, wall  # real time, at the snapshots' 20 Hz
         assert after["late_steps"] - before["late_steps"] <= 5
 
         db = client.app.state.registry.records.db

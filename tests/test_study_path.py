@@ -47,7 +47,7 @@ def test_the_link_shows_the_versioned_consent_and_stores_nothing_before_it(tmp_p
 
 
 def test_link_consent_instructions_session_completion_code(tmp_path):
-    with studio(tmp_path, 8840) as client:
+    with studio(tmp_path, 8840, session_hosts="thread") as client:  # reads the in-process viewer
         nxt = join_and_consent(client, STUDY, STUDY_ID="prolific-study-1", SESSION_ID="prolific-session-1")
         assert nxt == {"next": f"/study/{STUDY}/instructions"} and client.cookies.get("dyad_study")
         protocol = load_protocol(client.app.state.registry.protocols()[STUDY])
@@ -141,7 +141,7 @@ def test_a_reload_resumes_the_same_session_and_a_restart_resumes_from_the_checkp
     saved = Checkpoint.load(checkpoint)
     assert saved.learner == {"episodes_run": 2} and saved.cursor == 2
 
-    with studio(tmp_path, 8860) as client:
+    with studio(tmp_path, 8860, session_hosts="thread") as client:  # reads the in-process world
         client.cookies.set("dyad_study", cookie, path=f"/study/{STUDY}")
         r = client.get(f"/study/{STUDY}/session", follow_redirects=False)
         assert r.status_code == 303

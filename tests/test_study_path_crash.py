@@ -61,7 +61,7 @@ def test_after_a_crash_the_participant_resumes_from_the_last_checkpoint(tmp_path
     study = st["study"]
     checkpoint = Checkpoint.load(tmp_path / "checkpoints" / f"{study['study']}_P01_s{study['db_session']}.npz")
     assert checkpoint.cursor == 2 and checkpoint.learner == {"episodes_run": 2}  # from the end of round 2
-    with studio(tmp_path, 8990) as client:
+    with studio(tmp_path, 8990, session_hosts="thread") as client:  # reads the in-process world
         client.cookies.set("dyad_study", cookie, path=f"/study/{STUDY}")
         r = client.get(f"/study/{STUDY}/session", follow_redirects=False)
         assert r.status_code == 303

@@ -178,8 +178,9 @@ def test_a_report_is_stored_once_recorded_and_a_flood_gets_429(studio):
 def test_the_status_counts_a_timed_round_down(tmp_path):
     (tmp_path / "protocols").mkdir()
     (tmp_path / "protocols" / "telemetry_test.toml").write_text(PROTOCOL)
+    # session_hosts: the test reads the in-process viewer's panel
     settings = Settings(experimenter_token=TOKEN, data_dir=tmp_path, protocol_dir=tmp_path / "protocols",
-                        viser_port_start=0)  # fmt: skip
+                        viser_port_start=0, session_hosts="thread")  # fmt: skip
     app = create_app(settings)
     with TestClient(app) as client:
         sid = client.post("/api/sessions", json={"protocol": "telemetry_test", "start": True}, headers=EXP).json()["id"]
