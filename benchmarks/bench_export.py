@@ -74,6 +74,7 @@ def synthesise(folder: Path, minutes: int) -> int:
             if step % 2 == 0:
                 q = np.sin(t + np.arange(6))
                 body = ",".join(map(repr, q.tolist())) + '],"velocity":[' + ",".join(map(repr, (0.1 * q).tolist()))
+                body += '],"command":[' + ",".join(map(repr, (q + 0.01).tolist()))  # the servos' targets
                 rec.write_json_bytes("/joint_states", t, prefix + body.encode() + b"]}")
                 frames += 1
             if step % 5 == 0:
