@@ -84,7 +84,11 @@ def _report(args: argparse.Namespace) -> int:
             raise CliError(f"{args.source} is not a folder, and there is no ./data/dyad.db to find it in as a study")
         source, study = Path("data"), args.study or args.source
     out = Path(args.out) if args.out else default_out(source, study)
-    page = build_report(source, out, study=study, fmt=args.format, include_pilots=args.include_pilots)
+    from server.routes.telemetry import thresholds
+    from server.settings import Settings
+
+    limits = thresholds(Settings())  # the data-quality flags at the studio's DYAD_TELEMETRY_* settings
+    page = build_report(source, out, study=study, fmt=args.format, include_pilots=args.include_pilots, telemetry=limits)
     print(f"report: {page}")
     return 0
 
