@@ -4,7 +4,8 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 # Mesa's EGL and its software (llvmpipe) driver: MuJoCo renders the robots' cameras with them on CPU.
-APT_PACKAGES := libegl1 libgl1-mesa-dri libgles2 libglvnd0 chromium fonts-dejavu-core fonts-liberation
+# postgresql: the server the tests start a throwaway instance of (tests/postgres_support.py), beside SQLite.
+APT_PACKAGES := libegl1 libgl1-mesa-dri libgles2 libglvnd0 chromium fonts-dejavu-core fonts-liberation postgresql
 export MUJOCO_GL ?= egl
 
 .PHONY: setup system-deps serve demo test lint bench clean

@@ -145,7 +145,8 @@ def test_a_version_1_database_is_upgraded_in_place_and_keeps_its_rows(tmp_path):
     with open_database(url) as db:
         study, *_ = _filled(db)
         before = [p.code for p in db.list_participants(study.id)]
-        with db.engine.begin() as conn:  # what schema 1 wrote: no enrollments, no annotations
+        with db.engine.begin() as conn:  # what schema 1 wrote: no enrollments, no annotations, no migrations
+            conn.execute(text("DROP TABLE alembic_version"))
             conn.execute(text("DROP TABLE enrollments"))
             conn.execute(text("DROP TABLE annotations"))
             conn.execute(text("UPDATE schema_info SET version = 1"))
@@ -163,7 +164,8 @@ def test_a_version_2_database_moves_the_platform_ids_into_their_own_table(tmp_pa
     url = f"sqlite:///{tmp_path / 'dyad.db'}"
     with open_database(url) as db:
         study, part, _ = _filled(db)
-        with db.engine.begin() as conn:  # what schema 2 wrote: the ids in the participant's row
+        with db.engine.begin() as conn:  # what schema 2 wrote: the ids in the participant's row, no migrations
+            conn.execute(text("DROP TABLE alembic_version"))
             conn.execute(text("DROP TABLE platform_ids"))
             for column in ("prolific_pid", "study_id_ext", "session_id_ext"):
                 conn.execute(text(f"ALTER TABLE participants ADD COLUMN {column} VARCHAR(128)"))

@@ -22,11 +22,12 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
 
-from sqlalchemy import Engine, create_engine, delete, event, inspect, make_url, select, text
+from sqlalchemy import Engine, create_engine, delete, event, make_url, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from studies.errors import StorageError
+from studies.storage import migrate
 from studies.storage.answers import AnswerMethods
 from studies.storage.enrollments import EnrollmentMethods, platform_ids
 from studies.storage.models import (
@@ -34,7 +35,6 @@ from studies.storage.models import (
     PARTICIPANT_ROLES,
     PARTICIPANT_STATUSES,
     PILOT,
-    SCHEMA_VERSION,
     SESSION_STATUSES,
     SESSION_TRANSITIONS,
     Annotation,
@@ -43,7 +43,6 @@ from studies.storage.models import (
     ConsentRecord,
     Episode,
     Participant,
-    SchemaInfo,
     Study,
     StudySession,
     utc_now,
@@ -54,11 +53,6 @@ from studies.storage.telemetry import TelemetryMethods
 log = logging.getLogger(__name__)
 
 DEFAULT_DATABASE_URL = "sqlite:///data/dyad.db"
-# Versions upgraded in place on open. 1 -> 2 only added tables (enrollments, annotations), which
-# `create_all` adds; 2 -> 3 moves the platform's ids out of `participants` into `platform_ids`
-# (`_move_platform_ids`).
-MIGRATABLE = (1, 2)
-PLATFORM_ID_COLUMNS = ("prolific_pid", "study_id_ext", "session_id_ext")
 CHECKPOINT_TRIES = 3  # wal_checkpoint(TRUNCATE) waits for readers itself (SQLite's busy timeout) each time
 _Row = TypeVar("_Row", bound=Base)
 
@@ -76,23 +70,9 @@ def _sqlite_files(database: str) -> list[Path]:
     return [Path(database + suffix) for suffix in ("", "-wal", "-shm")]
 
 
-def _move_platform_ids(engine: Engine) -> None:
-    """Schema 2 -> 3: the participants' platform ids move to `platform_ids`; their old columns are dropped
-    (on SQLite with secure_delete on, so their bytes go too)."""
-    columns = {c["name"] for c in inspect(engine).get_columns("participants")}
-    if not columns.issuperset(PLATFORM_ID_COLUMNS):
-        return
-    with engine.begin() as conn:
-        ids = ", ".join(PLATFORM_ID_COLUMNS)
-        anything = " OR ".join(f"{c} IS NOT NULL" for c in PLATFORM_ID_COLUMNS)
-        moved = f"INSERT INTO platform_ids (participant_id, {ids}) SELECT id, {ids} FROM participants WHERE {anything}"
-        conn.execute(text(moved))
-        for column in PLATFORM_ID_COLUMNS:
-            conn.execute(text(f"ALTER TABLE participants DROP COLUMN {column}"))
-
-
 def open_database(url: str) -> Database:
-    """Connect, create missing tables, and check (or, for a new database, store) the schema version."""
+    """Connect and bring the database to this code's schema (Alembic's `upgrade head`, studies.storage.migrate):
+    a new database gets every table, an older one its migrations, one of a newer studio a StorageError."""
     parsed = make_url(url)
     sqlite = parsed.get_backend_name() == "sqlite"
     on_disk = sqlite and parsed.database not in (None, "", ":memory:")
@@ -108,26 +88,7 @@ def open_database(url: str) -> Database:
     if sqlite:
         event.listen(engine, "connect", _on_sqlite_connect)
     try:
-        tables = set(inspect(engine).get_table_names())
-        if tables and "schema_info" not in tables:
-            raise StorageError(f"{where}: has tables {sorted(tables)} but no schema_info; not a study database")
-        with Session(engine) as s:
-            info = s.get(SchemaInfo, 1) if tables else None
-            found = None if info is None else info.version
-        if found is not None and found not in MIGRATABLE and found != SCHEMA_VERSION:
-            raise StorageError(
-                f"{where}: database schema version {found}, this code reads {sorted({*MIGRATABLE, SCHEMA_VERSION})}; "
-                "open it with the studio version that wrote it, or open a new database"
-            )
-        Base.metadata.create_all(engine)  # a new database, or the tables a migration adds
-        _move_platform_ids(engine)
-        with Session(engine) as s:
-            info = s.get(SchemaInfo, 1)
-            if info is None:
-                s.add(SchemaInfo(id=1, version=SCHEMA_VERSION))
-            else:
-                info.version = SCHEMA_VERSION
-            s.commit()
+        migrate.upgrade(engine, where)
     except BaseException:
         engine.dispose()
         raise
