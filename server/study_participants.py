@@ -35,6 +35,7 @@ from studies.run.study_records import StudyPlan, StudyRecords
 log = logging.getLogger(__name__)
 
 SEEN_EVERY = 5.0  # [s] between writes of an enrollment's last_seen_at
+OPEN_WAIT_S = 120.0  # [s] a participant's second request waits this long for the session their first opens
 
 
 class StudyPathError(ServerError):
@@ -60,6 +61,8 @@ class StudyParticipants:
     def __init__(self, registry: SessionRegistry, records: StudyRecords, settings, clock=utc_now):
         self.registry, self.records, self.settings, self.clock = registry, records, settings, clock
         self._live: dict[int, tuple[str, str]] = {}  # enrollment id -> (live session id, its token)
+        self._opening: dict[int, tuple[threading.Event, int]] = {}  # enrollment -> (set once open, participant)
+        self._cancelled: set[int] = set()  # enrollments whose participant withdrew while their session opened
         self._lock = threading.RLock()
 
     # -- the study ----------------------------------------------------------------------------------------
@@ -160,30 +163,55 @@ class StudyParticipants:
         return None if held is None or not self._alive(enrollment_id) else self.registry.get(held[0])
 
     def open_session(self, info: StudyInfo, e) -> str:
-        """The viewer path of the participant's live session: the open one, or a new one (resumed)."""
-        with self._lock:
-            if self._alive(e.id):
-                sid, token = self._live[e.id]
-                return f"/s/{sid}?token={token}"
-            if e.state == "completed" or lifecycle.latest_session(self.records.db, e, "completed") is not None:
-                raise StudyPathError(409, "your session is complete: see the completion page")
-            code = self.records.db.get_participant(e.participant_id).code  # P01, or P01.2 on a reclaimed slot
-            slot = dataclasses.replace(info.schedules[e.slot], code=code)  # so the logs name them as the rows do
-            pages = f"/study/{info.name}"  # server/routes/study_path.py
-            options: dict[str, Any] = {"participant_id": e.participant_id, "schedule": slot}
-            options.update(finish_url=f"{pages}/complete", leave_url=f"{pages}/instructions")
-            options.update(lifecycle.start_point(self.records, info.plan.study_name, e))
+        """The viewer path of the participant's live session: the open one, or a new one (resumed).
+
+        The new one is opened outside the lock (a session host takes a second or two to start), so that
+        other participants' requests go on meanwhile; a second request of the same participant waits for
+        the first one's session."""
+        while True:
+            with self._lock:
+                if self._alive(e.id):
+                    sid, token = self._live[e.id]
+                    return f"/s/{sid}?token={token}"
+                opening = self._opening.get(e.id)
+                if opening is None:
+                    options = self._session_options(info, e)
+                    self._opening[e.id] = (threading.Event(), e.participant_id)
+                    break
+            opening[0].wait(OPEN_WAIT_S)  # then look again: theirs is open, or it failed and this one tries
+        try:
             try:
                 entry, token = self.registry.create(
                     protocol=info.name, participant=e.slot, paced=True, plan_options=options
                 )
             except SessionLimitError as exc:  # the experimenter's message, in a participant's words
                 raise StudyPathError(503, "the studio is busy just now; please try again in a few minutes", 60) from exc
-            entry.live.start()
-            self._live[e.id] = (entry.id, token)
+            with self._lock:
+                if e.id in self._cancelled:  # they withdrew while it opened
+                    threading.Thread(target=entry.live.stop, name=f"stop-{entry.id}", daemon=True).start()
+                    raise StudyPathError(410, "you have withdrawn from this study")
+                entry.live.start()
+                self._live[e.id] = (entry.id, token)
+        finally:
+            with self._lock:
+                self._cancelled.discard(e.id)
+                self._opening.pop(e.id)[0].set()
+        with self._lock:
             if e.state != "running":
                 self.records.db.update_enrollment(e.id, state="running")
             return f"/s/{entry.id}?token={token}"
+
+    def _session_options(self, info: StudyInfo, e) -> dict[str, Any]:
+        """The plan options of the participant's new live session (under the lock): 409 once it is complete."""
+        if e.state == "completed" or lifecycle.latest_session(self.records.db, e, "completed") is not None:
+            raise StudyPathError(409, "your session is complete: see the completion page")
+        code = self.records.db.get_participant(e.participant_id).code  # P01, or P01.2 on a reclaimed slot
+        slot = dataclasses.replace(info.schedules[e.slot], code=code)  # so the logs name them as the rows do
+        pages = f"/study/{info.name}"  # server/routes/study_path.py
+        options: dict[str, Any] = {"participant_id": e.participant_id, "schedule": slot}
+        options.update(finish_url=f"{pages}/complete", leave_url=f"{pages}/instructions")
+        options.update(lifecycle.start_point(self.records, info.plan.study_name, e))
+        return options
 
     # -- questionnaires and the next page (docs/studies.md) --------------------------------------------
     def session_done(self, e) -> bool:
@@ -224,6 +252,7 @@ class StudyParticipants:
     def withdraw(self, study_name: str, participant_id: int) -> dict[str, int]:
         """Delete every row and file of the participant (lifecycle.erase); their live sessions are stopped first."""
         with self._lock:
+            self._cancelled.update(k for k, (_, person) in self._opening.items() if person == participant_id)
             for enrollment_id in [k for k, v in self._live.items() if self._owner(v[0]) == participant_id]:
                 self._live.pop(enrollment_id, None)
             for entry in self.registry.list():

@@ -99,6 +99,26 @@ def test_kill_9_of_a_host_fails_that_session_alone_and_the_reload_resumes_it(tmp
         assert _status(client, other)["state"] == "running"
 
 
+def test_a_participants_two_requests_at_once_open_one_session_beside_another_participants(tmp_path):
+    """Sessions open outside the study path's lock (a host takes a second or two to start): two requests of
+    one participant at once still share one session, and another participant's opens beside them."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from fastapi.testclient import TestClient
+
+    with studio(tmp_path, 0, session_hosts="process") as first:
+        second = TestClient(first.app)
+        study = "study_groups"  # twelve slots, learners not shared: two people at once
+        join_and_consent(first, study)
+        join_and_consent(second, study, pid="6a0b1d2f3c4e5f6071829304")
+        with ThreadPoolExecutor(3) as pool:
+            asks = [pool.submit(c.post, f"/study/{study}/session") for c in (first, first, second)]
+            viewers = [f.result().json()["viewer"] for f in asks]
+        assert viewers[0] == viewers[1] and viewers[2] != viewers[0]
+        registry = first.app.state.registry
+        assert len(registry.list()) == 2 and all(e.live.state == "running" for e in registry.list())
+
+
 def test_a_host_spec_is_picklable_and_checked(tmp_path):
     registry = SessionRegistry(protocol_dir=os.path.join(os.path.dirname(__file__), "protocols"))
     plan = registry.plan(STUDY, None, 0, paced=True)

@@ -47,6 +47,7 @@ def test_after_a_crash_the_participant_resumes_from_the_last_checkpoint(tmp_path
             sid, token = viewer.split("/")[2].split("?")[0], viewer.split("token=")[1]
             play_round(client, sid, token)
             play_round(client, sid, token)
+            wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], what="round 3 to wait")
             st = client.get(f"/api/sessions/{sid}", headers=EXP).json()["status"]
             r = client.post(f"/api/sessions/{sid}/ready", params={"token": token})  # round 3 under way...
             assert r.json() == {"started": True}
