@@ -74,6 +74,7 @@ def test_kill_9_of_a_host_fails_that_session_alone_and_the_reload_resumes_it(tmp
         killed_at = time.monotonic()
         failed = wait_for(lambda: (s := _status(client, sid))["state"] == "failed" and s, 1.0, "the killed session")
         assert time.monotonic() - killed_at < 1.0 and f"pid {pid}" in failed["error"]
+        assert _status(client, other)["host"]["snapshot_age_s"] < 0.5  # the other's status is fresh
         assert failed["host"]["exitcode"] == -signal.SIGKILL
 
         t0, sim0 = time.monotonic(), _status(client, other)["sim_time"]

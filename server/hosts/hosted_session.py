@@ -291,5 +291,9 @@ class HostedSession:
                 status["study"] = {**study, "waiting_for_participant": False}
         status.update(state=state, robot=self.robot, error=self.error if state == "failed" else status.get("error"))
         status.setdefault("steps", 0)
-        status["host"] = {"kind": "process", "pid": self.pid, "exitcode": self.exitcode}
+        age = time.monotonic() - self.last_snapshot_at if self.last_snapshot_at else None
+        status["host"] = {  # snapshot_age_s: how old this status is (a host that stalls shows it growing)
+            "kind": "process", "pid": self.pid, "exitcode": self.exitcode,
+            "snapshot_age_s": None if age is None else round(age, 3),
+        }  # fmt: skip
         return status
