@@ -217,3 +217,93 @@ def test_a_session_nobody_starts_times_out_and_frees_its_slot(studio, two):
     assert all(status(studio, s["id"])["state"] == "running" for s in two)  # started ones are never touched
     page = httpx.get(f"{studio}/s/{idle['id']}", params={"token": idle["participant_token"]})
     assert page.status_code == 410
+
+
+# -- the newest drag survives the limit ----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def in_process(tmp_path_factory):
+    """An app whose sessions are threads of this process, so that the test can read a session's input queue."""
+    from fastapi.testclient import TestClient
+
+    from server.app import create_app
+    from server.settings import Settings
+
+    settings = Settings(
+        experimenter_token=TOKEN, data_dir=tmp_path_factory.mktemp("data"), viser_port_start=0,
+        session_hosts="thread", connection_messages_per_s=200,
+    )  # fmt: skip
+    with TestClient(create_app(settings)) as client:
+        yield client
+
+
+def targets(n: int) -> list[list[float]]:
+    return [[0.3, 0.1 + 0.001 * i, 0.9] for i in range(n)]
+
+
+def last_drag_before_release(queue) -> tuple[float, ...]:
+    from sim.inputs import Drag, Release
+
+    pending = queue.pending()
+    release = max(i for i, e in enumerate(pending) if isinstance(e, Release))
+    drags = [e for e in pending[:release] if isinstance(e, Drag)]
+    return tuple(drags[-1].target)
+
+
+def test_a_drag_dropped_over_the_limit_still_ends_where_it_last_was_on_the_inputs_websocket(in_process):
+    client = in_process
+    entry, token = client.app.state.registry.create("katana_pick_place")  # not started: its queue holds
+    wrist = entry.live.body_positions()["katana_link5"]
+    url = f"/api/sessions/{entry.id}/inputs/ws?token={token}"
+    sent = targets(120)
+    with client.websocket_connect(url) as ws:
+        ws.send_text(json.dumps({"kind": "grab", "body": "katana_link5", "point": wrist, "target": wrist}))
+        for target in sent:
+            ws.send_text(json.dumps({"kind": "drag", "target": target}))
+        ws.send_text(json.dumps({"kind": "release"}))
+        replies = [ws.receive_json() for _ in range(len(sent) + 2)]
+    assert [r["status"] for r in replies[:1] + replies[-1:]] == [202, 202]  # the grab and the release
+    assert any(r["status"] == 429 for r in replies)  # the limit dropped drags
+    assert last_drag_before_release(entry.live.inputs) == tuple(sent[-1])  # the newest one, before the release
+    entry.live.stop()
+
+
+def test_a_drag_dropped_over_the_limit_still_ends_where_it_last_was_on_the_relay(in_process):
+    client = in_process
+    entry, token = client.app.state.registry.create("katana_pick_place")
+    node, index = entry.live.viewer.drag_targets["katana_link5"]
+    wrist = entry.live.body_positions()["katana_link5"]
+    sent = targets(120)
+
+    def drag(phase: str, end) -> bytes:
+        return msgspec.msgpack.encode(
+            {
+                "type": "SceneNodeDragMessage", "phase": phase, "name": node, "instance_index": index,
+                "start_position": [float(v) for v in wrist], "start_screen_pos": [0.5, 0.5],
+                "end_position": [float(v) for v in end], "end_screen_pos": [0.5, 0.5], "button": "left",
+                "modifier": None, "owner": "",
+            }
+        )  # fmt: skip
+
+    def camera() -> bytes:
+        return msgspec.msgpack.encode(
+            {
+                "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [1.2, -1.43, 1.61],
+                "image_height": 650, "image_width": 1000, "fov": 0.9, "near": 0.01, "far": 100.0,
+                "look_at": [0.44, 0.2, 0.86], "up_direction": [0.0, 0.0, 1.0],
+            }
+        )  # fmt: skip
+
+    from sim.inputs import Release
+
+    with client.websocket_connect(f"/s/{entry.id}/ws?token={token}", subprotocols=["viser-v1.1.1"]) as ws:
+        ws.receive_bytes()  # the scene: viser has the client
+        ws.send_bytes(camera())  # as a browser does first: viser's client events need its camera
+        ws.send_bytes(drag("start", wrist))
+        for target in sent:
+            ws.send_bytes(drag("update", target))
+        ws.send_bytes(drag("end", sent[-1]))
+        wait_for(lambda: any(isinstance(e, Release) for e in entry.live.inputs.pending()), 30, "the release")
+    relays = client.app.state.participant_relays[entry.id]
+    assert relays[-1].rate.dropped > 0  # the limit dropped drag updates
+    assert last_drag_before_release(entry.live.inputs) == pytest.approx(tuple(sent[-1]))
+    entry.live.stop()

@@ -67,6 +67,11 @@ class InputQueue:
             self._items = deque(kept)
             return n
 
+    def pending(self) -> list[HumanInput]:
+        """What is queued, oldest first (a copy: for tests and monitors)."""
+        with self._lock:
+            return list(self._items)
+
     def __len__(self) -> int:
         with self._lock:
             return len(self._items)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import PurePath
 from typing import Annotated
@@ -216,26 +217,37 @@ async def inputs_socket(websocket: WebSocket, session_id: str):
         return await deny(websocket, 403, "origin not allowed")
     await websocket.accept()
     rate = MessageRate(app.state.settings.connection_messages_per_s)  # this connection's limit
+    held: list = []  # the newest drag dropped over the limit: submitted before the next other input
     while True:
         message = await websocket.receive()
         if message["type"] == "websocket.disconnect":
             return
-        reply = _ws_reply(entry, message.get("text") if message.get("text") is not None else message.get("bytes"), rate)
+        raw = message.get("text") if message.get("text") is not None else message.get("bytes")
+        reply = _ws_reply(entry, raw, rate, held)
         if rate.flooding:
             return await websocket.close(POLICY_VIOLATION, f"more than {rate.per_s:g} inputs a second")
         await websocket.send_text(json.dumps(reply))
 
 
-def _ws_reply(entry: SessionEntry, raw, rate: MessageRate | None = None) -> dict:
+def _ws_reply(entry: SessionEntry, raw, rate: MessageRate | None = None, held: list | None = None) -> dict:
     """The answer to one inputs-websocket message. Over the connection's `rate`, a drag is dropped (429: a
-    newer one supersedes it); a grab, release or other input passes, as the input queue never loses one."""
+    newer one supersedes it), the newest kept in `held` and submitted before the next input that is not a
+    drag (a release ends the drag where it last was); a grab, release or other input passes, as the input
+    queue never loses one."""
     if raw is None or len(raw) > WS_MAX_MESSAGE:
         return {"accepted": False, "status": 422, "detail": f"send one JSON input of at most {WS_MAX_MESSAGE} bytes"}
     try:
         event = _input_adapter.validate_json(raw).to_input()
         if rate is not None and not rate.admit(event.kind == "drag"):
+            if held is not None:
+                held[:] = [event]
             detail = f"more than {rate.per_s:g} inputs a second on this connection: drag dropped"
             return {"accepted": False, "status": 429, "kind": event.kind, "detail": detail}
+        if held:
+            newest = held.pop()
+            if event.kind != "drag":  # a newer drag supersedes it; anything else comes after it
+                with contextlib.suppress(InvalidInputError, SessionStateError, QueueFullError):
+                    _submit(entry, newest)
         return {"accepted": _submit(entry, event), "status": 202, "kind": event.kind}
     except ValidationError as exc:
         return {"accepted": False, "status": 422, "detail": clean_errors(exc.errors(include_input=False))}

@@ -170,6 +170,9 @@ async def relay(
     counts = counts if counts is not None else RelayCounts()
     rate = counts.rate = MessageRate(messages_per_s)
     closing: list[tuple[int, str]] = []  # the close this relay decided on (a flood), else upstream's
+    # The newest drag update and camera move dropped over the rate: sent before the next frame that is not
+    # one of them (a drag's end), so the drag ends where the pointer last was, as coalescing would have it.
+    held: dict[str | None, bytes] = {}
     from websockets import Subprotocol
     from websockets.asyncio.client import connect
     from websockets.exceptions import WebSocketException
@@ -205,10 +208,20 @@ async def relay(
                     counts.dropped[key] = counts.dropped.get(key, 0) + 1
                     continue
             if not rate.admit(lambda data=data: supersedable(data)):
+                held[viser_message_type(data)] = data  # the newest of its kind, dropped for now
                 continue
             if rate.flooding:
                 closing.append((POLICY_VIOLATION, f"more than {rate.per_s:g} messages a second"))
                 return
+            if held:  # a newer frame of a held kind replaces it; anything else (a drag's end) sends them first
+                kind = viser_message_type(data)
+                if kind in held and supersedable(data):
+                    del held[kind]
+                else:
+                    for frame in held.values():
+                        counts.to_viser += 1
+                        await upstream.send(frame)
+                    held.clear()
             counts.to_viser += 1
             await upstream.send(data if data is not None else message.get("text", ""))
 
