@@ -120,6 +120,63 @@ def test_a_participants_two_requests_at_once_open_one_session_beside_another_par
         assert len(registry.list()) == 2 and all(e.live.state == "running" for e in registry.list())
 
 
+APP_ALONE = """
+import sys, uvicorn
+from server.app import create_app
+from server.serve import uvicorn_config
+from server.settings import Settings
+s = Settings(experimenter_token=sys.argv[1], data_dir=sys.argv[2], port=int(sys.argv[3]), protocol_dir=sys.argv[4],
+             viser_port_start=0, session_hosts="process")
+uvicorn.Server(uvicorn_config(create_app(s), s, log_level="warning")).run()
+"""
+
+
+def test_a_host_whose_app_dies_closes_its_recording_and_exits(tmp_path):
+    """kill -9 of the app alone (not its hosts): each host sees its pipe end, stops its session as a stop
+    does (the recording finished, the row aborted) and exits; no host outlives its app."""
+    import subprocess
+    import sys
+
+    import httpx
+    from browser_support import free_port
+    from study_path_helpers import PROTOCOLS, TOKEN
+
+    from studies.storage.database import open_database
+
+    port = free_port()
+    args = [sys.executable, "-c", APP_ALONE, TOKEN, str(tmp_path), str(port), str(PROTOCOLS)]
+    app = subprocess.Popen(args, env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as client:
+            wait_for(lambda: _up(client), 30, "the studio subprocess")
+            r = client.post("/api/sessions", json={"protocol": STUDY, "paced": True, "start": True}, headers=EXP)
+            assert r.status_code == 201, r.text
+            sid = r.json()["id"]
+            wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], what="the first round")
+            status = _status(client, sid)
+        app.kill()
+        app.wait(10)
+    finally:
+        if app.poll() is None:
+            app.kill()
+            app.wait(10)
+    wait_for(lambda: not _alive(status["host"]["pid"]), 15, "the host to exit after its app")
+    db = open_database(f"sqlite:///{tmp_path / 'dyad.db'}")
+    row = db.get_session(status["study"]["db_session"])
+    assert row.status == "aborted"  # stopped by its host, not left running for a restart to salvage
+    with SessionReader(row.mcap_path) as rec:  # finished: the indexed reader opens it as it is
+        assert rec.topics()
+
+
+def _up(client) -> bool:
+    import httpx
+
+    try:
+        return client.get("/api/health").status_code == 200
+    except httpx.TransportError:
+        return False
+
+
 def test_a_host_spec_is_picklable_and_checked(tmp_path):
     registry = SessionRegistry(protocol_dir=os.path.join(os.path.dirname(__file__), "protocols"))
     plan = registry.plan(STUDY, None, 0, paced=True)
@@ -135,8 +192,9 @@ def test_a_host_spec_is_picklable_and_checked(tmp_path):
 
 
 def _alive(pid: int) -> bool:
+    """The process runs (an exited one not yet reaped, a zombie, does not)."""
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
         return False
-    return True
