@@ -10,8 +10,8 @@ from studies.storage.database import open_database
 from studies.storage.models import SCHEMA_VERSION
 
 
-def test_an_enrollment_is_written_whole_or_not_at_all(tmp_path):
-    with open_database(f"sqlite:///{tmp_path / 'dyad.db'}") as db:
+def test_an_enrollment_is_written_whole_or_not_at_all(database_url):  # SQLite and PostgreSQL
+    with open_database(database_url) as db:
         assert SCHEMA_VERSION == 3
         study = db.create_study("s", "study_path", "ab" * 32, "1.0")
         ids = {"PROLIFIC_PID": "5f9a0c1e2b3d4e5f60718293", "STUDY_ID": "st", "SESSION_ID": None}

@@ -1,4 +1,5 @@
-"""The study database on a temporary SQLite file: round trips, pragmas, cascades, schema version."""
+"""The study database on a temporary SQLite file and a real PostgreSQL database (the `database_url` fixture):
+round trips, transitions, errors and cascades on both; SQLite's pragmas; schema versions."""
 
 from __future__ import annotations
 
@@ -14,7 +15,14 @@ from studies.storage.models import SCHEMA_VERSION, ConsentRecord, Episode, Study
 
 
 @pytest.fixture
-def db(tmp_path):
+def db(database_url):
+    database = open_database(database_url)
+    yield database
+    database.close()
+
+
+@pytest.fixture
+def sqlite_db(tmp_path):
     database = open_database(f"sqlite:///{tmp_path / 'sub' / 'dyad.db'}")
     yield database
     database.close()
@@ -89,14 +97,15 @@ def test_bad_references_and_duplicates_are_storage_errors(db):
         db.add_episode(session.id, 0, "train", 0.0, 1.0, "timeout", 0.0)
 
 
-def test_sqlite_runs_in_wal_with_foreign_keys(db):
-    with db.engine.connect() as conn:
+def test_sqlite_runs_in_wal_with_foreign_keys(sqlite_db):
+    with sqlite_db.engine.connect() as conn:
         assert conn.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
         assert conn.exec_driver_sql("PRAGMA foreign_keys").scalar() == 1
         assert conn.exec_driver_sql("PRAGMA synchronous").scalar() == 1  # NORMAL
 
 
-def test_consent_is_written_with_synchronous_full(db):
+def test_consent_is_written_with_synchronous_full(sqlite_db):
+    db = sqlite_db
     study, part, _ = _filled(db)
     seen = []
 
