@@ -34,7 +34,7 @@ class HostSpec:
     plan: StudyPlan | None = None
     data_dir: str | None = None
     database_url: str | None = None
-    viewer_host: str = "127.0.0.1"  # the interface the host's viewer binds to and is reached at
+    viewer_host: str = "127.0.0.1"  # where the app reaches the host's viewer (a local host's binds 127.0.0.1)
     viewer_port: int = 8100  # the first port tried (viser takes the next free one; 0: any)
     viewer_key: str | None = None  # the secret the relay presents to the viewer (server/viewer/viewer_key.py)
     queue_size: int = 256
