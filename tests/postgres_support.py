@@ -109,7 +109,7 @@ def start_server() -> Iterator[PostgresServer]:
         user=ADMIN,
         dbname="postgres",
         options="",
-        postgres_options="-c fsync=off -c synchronous_commit=off -c full_page_writes=off -c max_connections=200",
+        postgres_options="-c fsync=off -c synchronous_commit=off -c full_page_writes=off -c shared_buffers=16MB",
         timeout=START_TIMEOUT_S,
     )
     try:
