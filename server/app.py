@@ -70,6 +70,8 @@ def create_app(
             records=StudyRecords(settings.data_dir, settings.database_url),
             protocol_dir=settings.protocol_dir,
             session_hosts=settings.session_hosts,
+            ray_address=settings.ray_address,
+            session_cpus=settings.session_cpus,
         )
         app.state.settings = settings
         app.state.registry = sessions

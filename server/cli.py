@@ -94,10 +94,16 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace) -> int:
+    from server.cli_errors import CliError
     from server.serve import serve
     from server.settings import Settings
 
-    overrides = {k: v for k, v in (("host", args.host), ("port", args.port), ("data_dir", args.data)) if v is not None}
+    if args.address is not None and args.engine != "ray":
+        raise CliError("--address: only with --engine ray (the Ray cluster the session hosts run on)")
+    pairs = (("host", args.host), ("port", args.port), ("data_dir", args.data), ("ray_address", args.address))
+    overrides = {k: v for k, v in pairs if v is not None}
+    if args.engine is not None:  # local: a session host process each; ray: a Ray actor each
+        overrides["session_hosts"] = {"local": "process", "ray": "ray"}[args.engine]
     serve(Settings(**overrides))
     return 0
 
@@ -153,6 +159,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default=None, help="default 127.0.0.1 (DYAD_HOST)")
     p.add_argument("--port", type=int, default=None, help="default 8000 (DYAD_PORT)")
     p.add_argument("--data", default=None, help="data folder: database, recordings (default ./data)")
+    p.add_argument(
+        "--engine", choices=("local", "ray"), default=None,
+        help="where live sessions run: a host process each (local, the default) or a Ray actor each (ray)",
+    )  # fmt: skip
+    p.add_argument("--address", default=None, help="with --engine ray: the Ray head (HOST:PORT; default a local Ray)")
     p.set_defaults(func=_serve)
     p = sub.add_parser("worlds", help="list the simulated scenarios")
     p.set_defaults(func=_worlds)

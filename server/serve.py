@@ -117,6 +117,13 @@ def serve(settings: Settings | None = None, demo_protocol: str | None = DEMO_PRO
 
     settings = settings or get_settings()
     check_port(settings.host, settings.port)  # before the app, the printed links and the demo session
+    if settings.session_hosts == "ray":  # a cluster that does not answer fails here, in one line
+        from server.hosts.ray_host import RayEngineError, connect_ray
+
+        try:
+            connect_ray(settings.ray_address)
+        except RayEngineError as exc:
+            raise CliError(str(exc).replace("the Ray address", "--address", 1)) from None
     private_umask()  # people's data: whatever the studio writes is its user's alone (0600 files, 0700 folders)
     from sim.gl import check_rendering
 

@@ -53,7 +53,11 @@ class Settings(BaseSettings):
     input_queue_size: int = Field(256, ge=8, le=100_000)
     # Where each live session runs: "process", a session host of its own (a crash or kill -9 fails that
     # session alone); "thread", in the app's process (docs/studies.md "Session hosts").
-    session_hosts: Literal["process", "thread"] = "process"
+    # "ray": each a Ray actor on a node of the cluster at `ray_address` (None: a local Ray the app starts),
+    # asking for `session_cpus` of a CPU (docs/cluster.md "Live sessions on a cluster").
+    session_hosts: Literal["process", "thread", "ray"] = "process"
+    ray_address: str | None = None
+    session_cpus: float = Field(SESSION_CORE_FRACTION, gt=0, le=64)
     # A folder of the lab's own protocol files (*.toml), offered besides the built-in ones (and winning a clash).
     protocol_dir: Path | None = None
     # Participants who join through a study link /study/{protocol}/join (docs/studies.md):

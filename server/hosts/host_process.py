@@ -6,7 +6,9 @@ thread as in-process). Its main thread reads the app's messages and pushes a `Sn
 pipe closes (the app died), it stops the session as a stop would, so the recording is closed and the
 row marked; so does SIGTERM, and a session that ends by itself (a failure, the linger after its last
 episode) ends its host. SIGINT is ignored: a Ctrl-C in the app's terminal reaches the whole process
-group, and the app stops its hosts itself, in order.
+group, and the app stops its hosts itself, in order. The same loop runs in a thread of a Ray actor
+(`server.hosts.ray_host`) over an in-actor connection; signals are then Ray's, not the host's (Python
+lets only a main thread install handlers).
 """
 
 from __future__ import annotations
@@ -31,6 +33,12 @@ def build_session(spec: HostSpec):
     options: dict[str, Any] = dict(name=spec.name, viewer_port=spec.viewer_port, queue_size=spec.queue_size)
     if spec.viewer_key is not None:
         options["viewer_key"] = spec.viewer_key
+    if spec.viewer_bind != "127.0.0.1":  # a host on another node: its viewer listens there, the key guards it
+        from functools import partial
+
+        from server.viewer.scene_viewer import SceneViewer
+
+        options["viewer_factory"] = partial(SceneViewer, host=spec.viewer_bind)
     if spec.kind == "study":
         from server.hosts.host_records import HostRecords
         from server.live.study_session import StudyLiveSession
@@ -43,10 +51,11 @@ def build_session(spec: HostSpec):
 
 
 def host_main(spec: HostSpec, conn) -> None:
-    """The child's entry point (multiprocessing target)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    """The child's entry point (multiprocessing target), or a Ray actor's host thread's."""
     terminated = threading.Event()
-    signal.signal(signal.SIGTERM, lambda signum, frame: terminated.set())  # the loop then stops the session
+    if threading.current_thread() is threading.main_thread():  # a process of its own: its signals are ours
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, lambda signum, frame: terminated.set())  # the loop then stops the session
     logging.basicConfig(level=logging.WARNING, format=f"host {spec.name} %(levelname)s %(name)s: %(message)s")
     try:
         live = build_session(spec).open()

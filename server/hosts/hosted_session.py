@@ -1,20 +1,21 @@
 """HostedSession: the app's side of a session host, offering the `LiveSession` interface the app uses.
 
-It starts the host (a "spawn" child running `server.hosts.host_process.host_main`), then never waits on
-it: controls, inputs and notes go to a sender thread (so a host that reads slowly cannot block the event
-loop or a request; inputs beyond `queue_size` unsent are refused, as a full InputQueue refuses them), and
-a watcher thread takes in the host's snapshots. Reads (`status()`, `state`, `body_positions()`, ...)
-return the latest snapshot. A control is checked here against the state as last known and applied
-locally at once (the state it asks for is shown until a snapshot that has seen it arrives), so the
-API's answers are as immediate as in-process. When the host's pipe ends without its `Closed` (killed,
-crashed), the watcher marks the session `failed` at once and then calls `on_death`, which salvages the
-session's recording (`server.hosts.host_recovery`).
+It starts the host through a transport, a "spawn" child running `server.hosts.host_process.host_main`
+over a pipe (`ProcessTransport`, the default) or a Ray actor running the same loop on a cluster node
+(`server.hosts.ray_host.RayTransport`), then never waits on it: controls, inputs and notes go to a
+sender thread (so a host that reads slowly cannot block the event loop or a request; inputs beyond
+`queue_size` unsent are refused, as a full InputQueue refuses them), and a watcher thread takes in the
+host's snapshots. Reads (`status()`, `state`, `body_positions()`, ...) return the latest snapshot. A
+control is checked here against the state as last known and applied locally at once (the state it asks
+for is shown until a snapshot that has seen it arrives), so the API's answers are as immediate as
+in-process. When the host's connection ends without its `Closed` (killed, crashed, its Ray actor or
+node lost), the watcher marks the session `failed` at once and then calls `on_death`, which salvages
+the session's recording (`server.hosts.host_recovery`).
 """
 
 from __future__ import annotations
 
 import logging
-import multiprocessing
 import queue
 import threading
 import time
@@ -23,6 +24,7 @@ from typing import Any
 
 from server.errors import SessionStartError, SessionStateError
 from server.hosts.messages import Closed, Control, HostSpec, Note, Opened, OpenFailed, Snapshot, Submit
+from server.hosts.process_transport import ProcessTransport
 from server.live.session import PUBLISHED_POSE_SLACK
 from sim.inputs import HumanInput
 
@@ -36,13 +38,15 @@ TRANSITIONS = {  # control -> (the states it is allowed from, the state it leads
 
 
 class HostedSession:
-    def __init__(self, spec: HostSpec, on_death: Callable[[HostedSession], None] | None = None, context=None):
+    def __init__(
+        self, spec: HostSpec, on_death: Callable[[HostedSession], None] | None = None, context=None, transport=None
+    ):
+        """`transport`: how the host is started and reached (default a spawned process, of `context`)."""
         self.spec = spec
         self.name = spec.name
         self.plan = spec.plan
         self._on_death = on_death
-        self._context = context or multiprocessing.get_context("spawn")
-        self.process = None
+        self.transport = transport or ProcessTransport(context)
         self.pid: int | None = None
         self.exitcode: int | None = None
         self.viewer_host = spec.viewer_host
@@ -68,15 +72,13 @@ class HostedSession:
     # -- the host -------------------------------------------------------------------------------------
     def open(self, timeout: float = 90.0) -> HostedSession:
         """Start the host; return once its world and viewer are up (SessionStartError if they are not)."""
-        from server.hosts.host_process import host_main
-
-        ours, theirs = self._context.Pipe(duplex=True)
-        self.process = self._context.Process(
-            target=host_main, args=(self.spec, theirs), name=f"host-{self.name}", daemon=True
-        )
-        self.process.start()
-        theirs.close()  # only the child holds its end: its death is our end's EOF
-        self.pid, self._conn = self.process.pid, ours
+        try:
+            ours = self.transport.start(self.spec)
+        except SessionStartError:
+            raise
+        except Exception as exc:  # the host could not be placed (no node has the CPU, the cluster is gone)
+            raise SessionStartError(f"session {self.name}: its host could not start ({exc})") from exc
+        self.pid, self._conn = self.transport.pid, ours
         try:
             if not ours.poll(timeout):
                 raise SessionStartError(f"session {self.name}: its host did not open within {timeout} s")
@@ -92,6 +94,7 @@ class HostedSession:
             self._state, self.error = "failed", first.error
             raise SessionStartError(f"session {self.name} could not start: {first.error}")
         assert isinstance(first, Opened), first
+        self.pid = first.pid  # the process that runs it (a Ray actor's worker, on its node)
         self._viewer_port, self.viewer_host, self.viewer_key = first.viewer_port, first.viewer_host, first.viewer_key
         self.robot, self.rules, self.record = first.robot, first.rules, first.record
         self._state = "ready"
@@ -106,9 +109,7 @@ class HostedSession:
         return self
 
     def _kill(self) -> None:
-        if self.process is not None and self.process.is_alive():
-            self.process.kill()
-            self.process.join(5)
+        self.transport.kill()
 
     def _watch(self) -> None:
         """Take in the host's snapshots until its pipe ends; a pipe that ends without Closed is a death."""
@@ -129,13 +130,14 @@ class HostedSession:
                 if self._state not in ("stopped", "failed"):
                     self._state = final if final in ("stopped", "failed") else "stopped"
             self._closed.set()
+            self.transport.join(2.0)  # the host has ended: a Ray actor gives its CPU back
             return
-        self.process.join(0.5)  # the pipe ends as the process does: its exit code is there at once
-        self.exitcode = self.process.exitcode
+        self.transport.join(0.5)  # the pipe ends as the process does: its exit code is there at once
+        self.exitcode = self.transport.exitcode
         with self._lock:
             if self._state not in ("stopped", "failed"):
                 self._state = "failed"
-                self.error = f"the session's host (pid {self.pid}) died, exit code {self.exitcode}"
+                self.error = self.transport.death()
         self._closed.set()
         log.error("session %s: %s", self.name, self.error)
         if self._on_death is not None:
@@ -210,7 +212,7 @@ class HostedSession:
 
     def stop(self, timeout: float = 10.0) -> None:
         """Stop the session (its recording closed, its row marked) and end the host. Idempotent."""
-        if self.process is None:
+        if not self.transport.started:
             self._state = "stopped"
             return
         with self._lock:
@@ -222,7 +224,7 @@ class HostedSession:
             self._kill()
             self._closed.wait(2.0)
         self._outbox.put(None)
-        self.process.join(2.0)
+        self.transport.join(2.0)
         with self._lock:  # the final snapshot said stopped (or failed); a host killed here: stopped
             if self._state not in ("stopped", "failed"):
                 self._state = "stopped"
@@ -293,7 +295,6 @@ class HostedSession:
         status.setdefault("steps", 0)
         age = time.monotonic() - self.last_snapshot_at if self.last_snapshot_at else None
         status["host"] = {  # snapshot_age_s: how old this status is (a host that stalls shows it growing)
-            "kind": "process", "pid": self.pid, "exitcode": self.exitcode,
-            "snapshot_age_s": None if age is None else round(age, 3),
+            **self.transport.info(), "pid": self.pid, "snapshot_age_s": None if age is None else round(age, 3),
         }  # fmt: skip
         return status

@@ -35,6 +35,7 @@ class HostSpec:
     data_dir: str | None = None
     database_url: str | None = None
     viewer_host: str = "127.0.0.1"  # where the app reaches the host's viewer (a local host's binds 127.0.0.1)
+    viewer_bind: str = "127.0.0.1"  # the interface the viewer listens on (a Ray node's host: 0.0.0.0)
     viewer_port: int = 8100  # the first port tried (viser takes the next free one; 0: any)
     viewer_key: str | None = None  # the secret the relay presents to the viewer (server/viewer/viewer_key.py)
     queue_size: int = 256

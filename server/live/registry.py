@@ -11,7 +11,10 @@ Protocols are looked up by name in the optional `protocol_dir` first, then among
 Where a session runs (`session_hosts`): "process", each in a session host of its own (`server.hosts`:
 a child process built from a picklable spec, `SessionEntry.live` its app-side `HostedSession`; a host
 killed or crashed fails that session alone, its recording salvaged at once), or "thread", in this
-process (`LiveSession`; for tests that inject world or learner factories a child cannot receive).
+process (`LiveSession`; for tests that inject world or learner factories a child cannot receive), or
+"ray", each host a Ray actor on a node of the cluster at `ray_address` asking for `session_cpus`
+(`server.hosts.ray_host`; `ray_options`, further actor options for the next hosts, is a test's hook to
+place one on a chosen node).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from sim.scenarios import get_scenario
 from studies.run.study_records import StudyPlan, StudyRecords
 
 MAX_KEPT = 200  # stopped sessions remembered for their status
-SESSION_HOSTS = ("process", "thread")
+SESSION_HOSTS = ("process", "thread", "ray")
 
 
 class SessionNotFoundError(ServerError, KeyError):
@@ -73,12 +76,21 @@ class SessionRegistry:
         records: StudyRecords | None = None,
         protocol_dir: str | Path | None = None,
         session_hosts: str = "thread",
+        ray_address: str | None = None,
+        session_cpus: float = 0.11,
     ):
         if session_hosts not in SESSION_HOSTS:
             raise ValueError(f"session_hosts must be one of {list(SESSION_HOSTS)}, not {session_hosts!r}")
-        if session_hosts == "process" and (world_factory is not default_world_factory or learner_factory):
+        if session_hosts != "thread" and (world_factory is not default_world_factory or learner_factory):
             raise ValueError("injected world or learner factories run in this process: use session_hosts='thread'")
         self.session_hosts = session_hosts
+        self.session_cpus = session_cpus
+        self.ray_options: dict = {}  # further options of the next Ray hosts' actors (resources, scheduling)
+        self._ray_ours = False
+        if session_hosts == "ray":  # RayEngineError (what to give) when no cluster answers there
+            from server.hosts.ray_host import connect_ray
+
+            self._ray_ours = connect_ray(ray_address)
         self.max_live = max_live
         self.viewer_port_start = viewer_port_start
         self.queue_size = queue_size
@@ -143,7 +155,7 @@ class SessionRegistry:
                 name=session_id, viewer_port=self.viewer_port_start, queue_size=self.queue_size,
                 viewer_key=new_viewer_key(),  # only the relay has it: the viewer's port serves no one else
             )  # fmt: skip
-            if self.session_hosts == "process":
+            if self.session_hosts != "thread":
                 live = self._open_host(session_id, scenario, seed, person_present, plan, options["viewer_key"])
             elif plan is not None:
                 from server.live.study_session import StudyLiveSession
@@ -178,11 +190,22 @@ class SessionRegistry:
             records = self._records()
             _ = records.db  # opened here first: its crash recovery must run before any host has a session running
             study = dict(plan=plan, data_dir=str(records.data_dir), database_url=records.database_url)
+            if self.session_hosts == "ray":  # a Ray worker's folder is not ours: the paths absolute
+                from studies.run.sweep import absolute_database
+
+                study.update(
+                    data_dir=str(records.data_dir.resolve()), database_url=absolute_database(records.database_url)
+                )
         spec = HostSpec(
             session_id, "study" if plan is not None else "free_play", scenario, seed, person_present,
             viewer_port=self.viewer_port_start, viewer_key=viewer_key, queue_size=self.queue_size, **study,
         )  # fmt: skip
-        return HostedSession(spec, on_death=self._host_died).open()
+        transport = None
+        if self.session_hosts == "ray":
+            from server.hosts.ray_host import RayTransport
+
+            transport = RayTransport(self.session_cpus, self.ray_options)
+        return HostedSession(spec, on_death=self._host_died, transport=transport).open()
 
     def _host_died(self, live) -> None:
         """A host ended without stopping (killed, crashed): salvage its session's recording now."""
@@ -274,6 +297,11 @@ class SessionRegistry:
             t.join(15)
         if self.records is not None:
             self.records.close()
+        if self._ray_ours:
+            import ray
+
+            ray.shutdown()
+            self._ray_ours = False
 
     def _forget_old(self) -> None:
         stopped = [e for e in self.list() if not e.live.alive]
