@@ -148,6 +148,8 @@ class RayConnection:
         self._ended = False
 
     def _lost(self, exc: BaseException) -> EOFError:
+        # Any RayError, ActorUnavailableError too (the actor's socket closed): with no restarts it is not
+        # coming back, and the watcher's `join` kills it should it still run, before its recording is salvaged.
         self._ended = True
         self._transport.lost = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
         return EOFError(self._transport.lost)
