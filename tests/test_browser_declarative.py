@@ -147,7 +147,10 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
         db.close()
     assert rows["background"].outcome == "background_learned"
     trial = rows["stage3"]
-    assert trial.outcome in ("grasped", "action_budget"), trial.outcome
+    # Ended by the learner (a grasp, its budget of 8 actions) or by the phase's 40 s clock when its last
+    # actions run long: which, depends on where the person let go (a loaded run: the clock, at its 7th
+    # action). What the person's help must bring about is the touch checked below.
+    assert trial.outcome in ("grasped", "action_budget", "timeout"), trial.outcome
     assert trial.data["actions"][:2] == ["search_track", "reach"]
     assert trial.data["other_area"] > 0.01  # the person across the table is in the robot's view
 
