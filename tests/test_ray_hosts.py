@@ -1,5 +1,5 @@
 """Session hosts as Ray actors (issue 17 item 2) on a real two-node Ray cluster on this machine: a live study
-session placed on the second node, seen through the app's relay and driven through its inputs API; the node
+session placed on the second node, driven through the app's relay (the can dragged up in its 3D view); the node
 killed: the session is reported failed within seconds, its recording salvaged, and the participant's reload
 resumes it on the head node from its checkpoint. Bad Ray settings fail at start-up in one line."""
 
@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import time
 
+import msgspec
 import pytest
 from study_path_helpers import EXP, PROTOCOLS, join_and_consent, studio, study_status, wait_for
 
 from studies.recording.reader import SessionReader
 
-STUDY = "ray_hosts"  # the study path's protocol with rounds of ~3.5 s (its own: 0.7 s), long enough to drive
+STUDY = "ray_hosts"  # the study path's protocol with rounds of ~5.5 s (its own: 0.7 s), long enough to drive
 VISER = "viser-v1.1.1"  # the subprotocol viser's client offers
 # Ray notices a node gone by its health checks (by default after ~15 s): a test cluster checks often.
 FAST_HEALTH = {"health_check_initial_delay_ms": 0, "health_check_period_ms": 200, "health_check_failure_threshold": 3}
@@ -20,8 +21,8 @@ FAST_HEALTH = {"health_check_initial_delay_ms": 0, "health_check_period_ms": 200
 
 def _protocols(folder) -> str:
     text = (PROTOCOLS / "study_path.toml").read_text()
-    text = text.replace('name = "study_path"', f'name = "{STUDY}"').replace("linger = 0.3", "linger = 3.0")
-    assert f'name = "{STUDY}"' in text and "linger = 3.0" in text
+    text = text.replace('name = "study_path"', f'name = "{STUDY}"').replace("linger = 0.3", "linger = 5.0")
+    assert f'name = "{STUDY}"' in text and "linger = 5.0" in text
     folder.mkdir()
     (folder / f"{STUDY}.toml").write_text(text)
     return str(folder)
@@ -35,12 +36,55 @@ def _session_of(viewer: str) -> tuple[str, str]:
     return viewer.split("/")[2].split("?")[0], viewer.split("token=")[1]
 
 
-def _take_the_can(client, sid: str, person: dict) -> list[float]:
-    """Grab the can where the latest status has it, pulling it up by 0.15 m; where it was."""
-    can = [float(v) for v in client.app.state.registry.get(sid).live.body_positions()["red_can"]]
-    grab = {"kind": "grab", "body": "red_can", "point": can, "target": [can[0], can[1], can[2] + 0.15]}
-    assert client.post(f"/api/sessions/{sid}/inputs", json=grab, headers=person).status_code == 202
+def _can_drag_target() -> tuple[str, int]:
+    """The scene node and instance the viewer lets a participant drag the can by (the same for the same
+    scenario: a viewer of this process's own world, closed again)."""
+    from server.viewer.scene_viewer import SceneViewer, describe
+    from sim.world import World, WorldConfig
+
+    world = World(WorldConfig(render_cameras=False))
+    world.reset("katana_pick_place", 5)
+    viewer = SceneViewer(describe(world), lambda event: None, port=0)
+    try:
+        return viewer.drag_targets["red_can"]
+    finally:
+        viewer.close()
+        world.close()
+
+
+def _drag(node: tuple[str, int], phase: str, start, end) -> bytes:
+    """A browser's viser drag message of `node` from `start` to `end` [m]."""
+    return msgspec.msgpack.encode(
+        {
+            "type": "SceneNodeDragMessage", "phase": phase, "name": node[0], "instance_index": node[1],
+            "start_position": [float(v) for v in start], "start_screen_pos": [0.5, 0.5],
+            "end_position": [float(v) for v in end], "end_screen_pos": [0.5, 0.5], "button": "left",
+            "modifier": None, "owner": "",
+        }
+    )  # fmt: skip
+
+
+def _lift_the_can(ws, live, handle) -> list[float] | None:
+    """Drag the can up by 0.15 m in the 3D view, from where the latest status has it; where it was, once it
+    rose (None: not within a second, as when the host had not yet begun the round and refused the drag)."""
+    can = [float(v) for v in live.body_positions()["red_can"]]
+    ws.send_bytes(_drag(handle, "start", can, can))
+    ws.send_bytes(_drag(handle, "update", can, [can[0], can[1], can[2] + 0.15]))
+    try:
+        wait_for(lambda: live.body_positions()["red_can"][2] > can[2] + 0.05, 1.0, "the can to rise")
+    except AssertionError:
+        ws.send_bytes(_drag(handle, "end", can, can))
+        return None
     return can
+
+
+CAMERA = msgspec.msgpack.encode(  # as a browser sends first: viser's client events need its camera
+    {
+        "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [1.2, -1.43, 1.61],
+        "image_height": 650, "image_width": 1000, "fov": 0.9, "near": 0.01, "far": 100.0,
+        "look_at": [0.44, 0.2, 0.86], "up_direction": [0.0, 0.0, 1.0],
+    }
+)  # fmt: skip
 
 
 def test_a_session_on_the_second_node_killed_with_it_resumes_on_the_head_from_its_checkpoint(tmp_path):
@@ -53,6 +97,7 @@ def test_a_session_on_the_second_node_killed_with_it_resumes_on_the_head_from_it
         second = cluster.add_node(num_cpus=1, resources={"second_node": 1})
         cluster.wait_for_nodes()
         protocols = _protocols(tmp_path / "protocols")
+        handle = _can_drag_target()
         with studio(tmp_path, 0, session_hosts="ray", ray_address=cluster.address, protocol_dir=protocols) as client:
             registry = client.app.state.registry
             registry.ray_options = {"resources": {"second_node": 0.01}}  # this participant's host: on the second node
@@ -63,19 +108,17 @@ def test_a_session_on_the_second_node_killed_with_it_resumes_on_the_head_from_it
             assert host["kind"] == "ray" and host["node_id"] == second.node_id != head_id
             assert registry.get(sid).live.viewer_host == host["node_ip"]  # the viewer reached at its node's IP
 
-            with client.websocket_connect(f"/s/{sid}/ws?token={token}", subprotocols=[VISER]) as ws:
-                assert len(ws.receive_bytes()) > 0  # the relay reached the node's viewer with its key: the scene
             wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], what="round 1 to wait")
             assert client.post(f"/api/sessions/{sid}/ready", params={"token": token}).json() == {"started": True}
             wait_for(lambda: not study_status(client, sid)["study"]["waiting_for_participant"], what="round 1")
-            person = {"Authorization": f"Bearer {token}"}  # the participant takes the can and lifts it
-            can = _take_the_can(client, sid, person)
             live = registry.get(sid).live
-            wait_for(lambda: live.body_positions()["red_can"][2] > can[2] + 0.05, 10, "the can lifted")
-            assert _status(client, sid)["holding"] == "red_can"
-            wait_for(
-                lambda: study_status(client, sid)["study"]["results"], what="round 1 to end"
-            )  # checkpoint: episode 2
+            with client.websocket_connect(f"/s/{sid}/ws?token={token}", subprotocols=[VISER]) as ws:
+                assert len(ws.receive_bytes()) > 0  # the relay reached the node's viewer with its key: the scene
+                ws.send_bytes(CAMERA)
+                can = wait_for(lambda: _lift_the_can(ws, live, handle), 10, "the can lifted through the relay")
+                assert _status(client, sid)["holding"] == "red_can"
+                ws.send_bytes(_drag(handle, "end", can, [can[0], can[1], can[2] + 0.15]))
+            wait_for(lambda: study_status(client, sid)["study"]["results"], what="round 1 to end")  # checkpoint
             wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], what="round 2 to wait")
             assert client.post(f"/api/sessions/{sid}/ready", params={"token": token}).json() == {"started": True}
             wait_for(lambda: not study_status(client, sid)["study"]["waiting_for_participant"], what="round 2")
