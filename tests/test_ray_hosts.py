@@ -118,7 +118,8 @@ def test_a_session_on_the_second_node_killed_with_it_resumes_on_the_head_from_it
                 can = wait_for(lambda: _lift_the_can(ws, live, handle), 10, "the can lifted through the relay")
                 assert _status(client, sid)["holding"] == "red_can"
                 ws.send_bytes(_drag(handle, "end", can, [can[0], can[1], can[2] + 0.15]))
-            wait_for(lambda: study_status(client, sid)["study"]["results"], what="round 1 to end")  # checkpoint
+            # a 5.5 s round: slower than real time on a loaded machine, with Ray's nodes beside it
+            wait_for(lambda: study_status(client, sid)["study"]["results"], 90, "round 1 to end")  # checkpoint
             wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], what="round 2 to wait")
             assert client.post(f"/api/sessions/{sid}/ready", params={"token": token}).json() == {"started": True}
             wait_for(lambda: not study_status(client, sid)["study"]["waiting_for_participant"], what="round 2")

@@ -72,8 +72,10 @@ def test_kill_9_of_a_host_fails_that_session_alone_and_the_reload_resumes_it(tmp
 
         os.kill(pid, signal.SIGKILL)
         killed_at = time.monotonic()
-        failed = wait_for(lambda: (s := _status(client, sid))["state"] == "failed" and s, 1.0, "the killed session")
-        assert time.monotonic() - killed_at < 1.0 and f"pid {pid}" in failed["error"]
+        # Reported within a second on this machine (benchmarks/bench_hosts.py: 28-148 ms); a test waits up
+        # to 3 s, as two busy loops beside the suite delay the watcher thread's wake-up.
+        failed = wait_for(lambda: (s := _status(client, sid))["state"] == "failed" and s, 3.0, "the killed session")
+        assert time.monotonic() - killed_at < 3.0 and f"pid {pid}" in failed["error"]
         assert _status(client, other)["host"]["snapshot_age_s"] < 0.5  # the other's status is fresh
         assert failed["host"]["exitcode"] == -signal.SIGKILL
 
