@@ -159,6 +159,11 @@ class ReviewPanels:
 
         @self.slider.on_update
         async def _(event) -> None:
+            # A reviewer's scrub only: viser also calls this, later, on the event loop, for the value our own
+            # seek sets (event.client None); acting on that one could land mid-way through a later seek and
+            # take the scene back to the earlier time.
+            if event.client is None:
+                return
             if abs(self.slider.value - viewer.t) > 0.005:  # not our own update while playing
                 viewer.pause()
                 viewer.seek(self.slider.value)
