@@ -87,6 +87,7 @@ CAMERA = msgspec.msgpack.encode(  # as a browser sends first: viser's client eve
 )  # fmt: skip
 
 
+@pytest.mark.timeout(900)  # a hang guard: 26 s quiet, 100 s beside two busy loops
 def test_a_session_on_the_second_node_killed_with_it_resumes_on_the_head_from_its_checkpoint(tmp_path):
     from ray.cluster_utils import Cluster
 
@@ -102,7 +103,9 @@ def test_a_session_on_the_second_node_killed_with_it_resumes_on_the_head_from_it
             registry = client.app.state.registry
             registry.ray_options = {"resources": {"second_node": 0.01}}  # this participant's host: on the second node
             join_and_consent(client, STUDY)
-            sid, token = _session_of(client.post(f"/study/{STUDY}/session").json()["viewer"])
+            opened = client.post(f"/study/{STUDY}/session")
+            assert opened.status_code == 200, opened.text  # e.g. the host not up within its opening time
+            sid, token = _session_of(opened.json()["viewer"])
             registry.ray_options = {}
             host = _status(client, sid)["host"]
             assert host["kind"] == "ray" and host["node_id"] == second.node_id != head_id

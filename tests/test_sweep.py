@@ -145,6 +145,7 @@ def test_rerun_skips_finished_seeds_and_redoes_an_interrupted_one(local_sweep, s
     assert recorded(out / "dyad.db", folder) == solo[1][1]
 
 
+@pytest.mark.timeout(900)  # a hang guard: 69 s quiet, past 300 s beside two busy loops (three Ray nodes on two cores)
 def test_ray_sweep_on_two_nodes_equals_local_runs_and_survives_a_node_removed(solo, tmp_path):
     from ray.cluster_utils import Cluster
 
