@@ -43,13 +43,30 @@ def test_the_protocol_keeps_001s_stages_and_numbers():
         by_phase.setdefault(ep.phase, []).append(ep)
     right_only = [ep.placements[0] for ep in by_phase["stage2_before_p5"]]
     assert all(p.y < 0 for p in right_only)  # 001 Fig. 5: the data set from the right arm only
-    for name in ("stage2_train", "stage3_explore"):
+    beyond = np.array([p.x > 1.12 for p in right_only]).reshape(5, 2)
+    assert (beyond.sum(axis=1) == 1).all()  # 001 §III-C: out of reach half the time, one in every two trials
+    for name in ("stage2_train", "stage2_test", "stage3_explore", "stage3_train", "stage3_test"):
         xs = np.array([ep.placements[0].x for ep in by_phase[name]])
-        assert ((xs <= 1.08) | (xs >= 1.16)).all() and 0.2 < (xs > 1.12).mean() < 0.8  # within or beyond
+        ys = np.array([ep.placements[0].y for ep in by_phase[name]])
+        assert ((xs <= 1.08) | (xs >= 1.16)).all()  # within or beyond, never in the teacher's gap
+        for b in range(len(xs) // 4):  # every whole block of four: within/beyond x left/right once each
+            block = slice(4 * b, 4 * b + 4)
+            cells = {(bool(x > 1.12), bool(y > 0)) for x, y in zip(xs[block], ys[block], strict=True)}
+            assert len(cells) == 4, (name, b)
     assert not any(ep.person_present for ph in ("stage1_train", "stage2_train") for ep in by_phase[ph])
     assert all(ep.person_present for ep in by_phase["stage3_train"])
     assert by_phase["stage3_explore"][0].params["epsilon"] == 0.5
     assert compile_schedule(protocol, 3).to_json() == schedule.to_json()
+
+
+def test_a_blocked_mixture_needs_a_block_its_shares_divide(tmp_path):
+    from studies.errors import ProtocolError
+
+    text = load_named("declarative").source.read_text().replace("block = 2 ", "block = 3 ", 1)
+    path = tmp_path / "declarative.toml"
+    path.write_text(text)
+    with pytest.raises(ProtocolError, match="block"):
+        load_protocol(path)
 
 
 def _result(phase, i, policy, reward=1.0):

@@ -31,7 +31,9 @@ Format 1 is the same without `[world]`; both load.
                     scenario), placement* (a table or an array of tables, one per object):
                     object, distribution (DISTRIBUTIONS); uniform: x, y, yaw* as [low, high];
                     fixed: x, y, yaw* as numbers; mixture: [[...components]] weight > 0 and
-                    distribution uniform|fixed with its x, y, yaw*. Positions in the world frame [m],
+                    distribution uniform|fixed with its x, y, yaw*, and block* (integer >= 1: the
+                    components in shuffled blocks of that many episodes, each weight x block times, an
+                    integer; left out: drawn by weight). Positions in the world frame [m],
                     yaw [rad], yaw defaults to 0.
 
 Unknown keys, wrong types, values out of range and unknown enum values raise `ProtocolError` naming the
@@ -142,11 +144,18 @@ class Placement:
     object: str
     distribution: str
     components: tuple[PlacementComponent, ...]
+    block: int | None = None  # mixture only: episodes per shuffled balanced block (None: drawn by weight)
+
+    def block_counts(self) -> list[int]:
+        """How many episodes of each block take each component (weight / total weight × block)."""
+        total = sum(c.weight for c in self.components)
+        return [int(round(c.weight / total * (self.block or 0))) for c in self.components]
 
     def to_dict(self) -> dict[str, Any]:
         if self.distribution == "mixture":
             comps = [{"weight": c.weight, **c.to_dict()} for c in self.components]
-            return {"object": self.object, "distribution": "mixture", "components": comps}
+            out = {"object": self.object, "distribution": "mixture", "components": comps}
+            return out if self.block is None else {**out, "block": self.block}  # the hash of files without it stays
         return {"object": self.object, **self.components[0].to_dict()}
 
 
@@ -320,19 +329,28 @@ def _placement(t: Table) -> Placement:
     if distribution != "mixture":
         Table(t.file, t.path, t.data, ("object", "distribution", "x", "y", "yaw"))
         return Placement(obj, distribution, (_component(t, distribution),))
-    Table(t.file, t.path, t.data, ("object", "distribution", "components"))
+    Table(t.file, t.path, t.data, ("object", "distribution", "components", "block"))
     comps = []
     for c in t.tables("components", ("weight", "distribution", "x", "y", "yaw")):
         kind = c.string("distribution", choices=("uniform", "fixed"))
         comps.append(_component(c, kind, c.number("weight", positive=True)))
     if not comps:
         t.fail("components", "a mixture needs at least one component", "one or more component tables")
-    return Placement(obj, distribution, tuple(comps))
+    block = t.integer("block", 1, None) if "block" in t.data else None
+    placement = Placement(obj, distribution, tuple(comps), block)
+    if block is not None:
+        total = sum(c.weight for c in comps)
+        if any(abs(c.weight / total * block - n) > 1e-9 for c, n in zip(comps, placement.block_counts(), strict=True)):
+            shares = [round(c.weight / total, 6) for c in comps]
+            allowed = "a block whose share of each component is a whole number"
+            t.fail("block", f"{block} episodes do not split into the shares {shares}", allowed)
+    return placement
 
 
 def _phase(t: Table) -> Phase:
     placements = tuple(
-        _placement(p) for p in t.tables("placement", ("object", "distribution", "x", "y", "yaw", "components"), [])
+        _placement(p)
+        for p in t.tables("placement", ("object", "distribution", "x", "y", "yaw", "components", "block"), [])
     )
     objects = [p.object for p in placements]
     if len(set(objects)) != len(objects):

@@ -7,7 +7,9 @@ there are:
 
 - key `(i, SCHEDULE)`: participant i's own stream: group (counterbalance = "random"), simulated profile
   (weighted), phase order (counterbalance_phases with "random");
-- key `(i, PLACEMENT, p, e)`: the object placements of episode e of protocol phase p for participant i.
+- key `(i, PLACEMENT, p, e)`: the object placements of episode e of protocol phase p for participant i;
+- key `(i, PLACEMENT, p, e0, 1 + j)`: the order of the components in the block of a blocked mixture
+  (`block`) that starts at episode e0, for the phase's j-th placement.
 
 (The streams are named in `studies.run.seeding`, with the other keys of a study.)
 
@@ -125,12 +127,22 @@ def participant_code(index: int) -> str:
     return f"P{index + 1:02d}"
 
 
-def _draw_placement(placement: Placement, rng: np.random.Generator) -> ObjectPlacement:
+def _block_component(placement: Placement, seed: int, i: int, p: int, e: int, j: int) -> int:
+    """The component of episode e of a blocked mixture: each block of `block` episodes holds every
+    component its share of times, in an order shuffled per block (a phase cut short ends mid-block)."""
+    e0 = e - e % placement.block
+    order = np.repeat(np.arange(len(placement.components)), placement.block_counts())
+    return int(rng(seed, i, PLACEMENT, p, e0, 1 + j).permutation(order)[e - e0])
+
+
+def _draw_placement(placement: Placement, rng: np.random.Generator, k: int | None = None) -> ObjectPlacement:
+    """The placement drawn from the episode's stream; `k`: the component, when a block chose it."""
     comps = placement.components
-    k = 0
-    if len(comps) > 1:
-        weights = np.array([c.weight for c in comps], dtype=float)
-        k = int(rng.choice(len(comps), p=weights / weights.sum()))
+    if k is None:
+        k = 0
+        if len(comps) > 1:
+            weights = np.array([c.weight for c in comps], dtype=float)
+            k = int(rng.choice(len(comps), p=weights / weights.sum()))
     c = comps[k]
     x, y, yaw = (float(lo) if lo == hi else float(rng.uniform(lo, hi)) for lo, hi in (c.x, c.y, c.yaw))
     return ObjectPlacement(placement.object, x, y, yaw, k)
@@ -143,7 +155,10 @@ def _episodes(protocol: Protocol, phases: list[Phase], seed: int, i: int) -> lis
         p = numbers[phase.name]
         for e in range(phase.episodes):
             draws = rng(seed, i, PLACEMENT, p, e)
-            placements = tuple(_draw_placement(pl, draws) for pl in phase.placements)
+            placements = tuple(
+                _draw_placement(pl, draws, None if pl.block is None else _block_component(pl, seed, i, p, e, j))
+                for j, pl in enumerate(phase.placements)
+            )
             out.append(
                 ScheduledEpisode(
                     phase.name,

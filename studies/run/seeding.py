@@ -9,6 +9,7 @@ seeded result (change one and `dyad run` gives other numbers for the same seed).
 |---|---|
 | `(i, SCHEDULE)` | participant i's schedule: group, simulated profile, phase order (`studies.protocols.schedule`) |
 | `(i, PLACEMENT, p, e)` | the object placements of episode e of protocol phase p (`studies.protocols.schedule`) |
+| `(i, PLACEMENT, p, e0, 1 + j)` | the shuffled order of a blocked mixture's block from episode e0, placement j |
 | `(i, EPISODE, k)` | the world reset of the participant's k-th scheduled episode (`studies.run.session`) |
 | `(i, LEARNER)` | the learner the participant's chain starts with (a fresh learner for slot i) |
 | `(i, PARTICIPANT)` | a simulated participant's own choices (`studies.participants.profiles`) |
