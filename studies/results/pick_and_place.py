@@ -133,6 +133,12 @@ CHECKS = {
     ),
     "states_near_pickup > states_between_boxes": lambda r: r["states_near_pickup"] > r["states_between_boxes"],
 }
+CLAIM_VALUES = {  # the summary's values each check reads: why a claim failed, in a sweep's claim table
+    "reproduction_accuracy ≥ 0.9": ("reproduction_accuracy",),
+    "post_reversal_accuracy ≥ 0.9": ("post_reversal_accuracy",),
+    "reversal_rewards_to_switch ≤ 3": ("reversal_rewards_to_switch",),
+    "states_near_pickup > states_between_boxes": ("states_near_pickup", "states_between_boxes"),
+}
 
 
 def check(summary: dict[str, Any]) -> dict[str, bool]:
