@@ -38,6 +38,12 @@ SEEN_EVERY = 5.0  # [s] between writes of an enrollment's last_seen_at
 OPEN_WAIT_S = 120.0  # [s] a participant's second request waits this long for the session their first opens
 
 
+TAKEN_PART = (
+    "this Prolific id has taken part in this study already; to carry on, open the study from your own "
+    "Prolific link (it carries your session), in the browser you began in"
+)
+
+
 class StudyPathError(ServerError):
     """A participant's request the study cannot serve; carries the HTTP status."""
 
@@ -92,6 +98,8 @@ class StudyParticipants:
         db = self.records.db
         with self._lock:
             study_id = self.records.ensure_study(info.plan)
+            if ids.get("PROLIFIC_PID") is not None and self.prolific_enrolled(info, ids["PROLIFIC_PID"]):
+                raise StudyPathError(409, TAKEN_PART)
             decision = self._decide(info, study_id)
             if decision.slot is None:
                 db.log_assignment(study_id, decision.to_dict())
@@ -107,6 +115,14 @@ class StudyParticipants:
                 decision.to_dict(), group=slot.group, ids=ids, at=self.clock(),
             )  # fmt: skip
         return token, enrollment
+
+    def prolific_enrolled(self, info: StudyInfo, pid: str) -> bool:
+        """Whether this Prolific id is enrolled in the study already (an enrollment not abandoned): one
+        person is one participant, whichever browser or link they come back with."""
+        db = self.records.db
+        study_id = self.records.ensure_study(info.plan)
+        people = {p.id for p in db.list_participants(study_id) if p.prolific_pid == pid}
+        return any(e.participant_id in people and e.state != "abandoned" for e in db.enrollments_of(study_id))
 
     def _decide(self, info: StudyInfo, study_id: int):
         """Settle who finished, then choose; a reclaimed hold's live session (nobody watching it) is stopped."""

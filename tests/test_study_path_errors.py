@@ -5,6 +5,8 @@ from __future__ import annotations
 import pytest
 from study_path_helpers import EXP, PID, TOKEN, consent_fields, join_and_consent, studio
 
+from studies.storage.database import open_database
+
 STUDY = "study_path"
 
 
@@ -116,11 +118,20 @@ def test_a_prolific_id_alone_does_not_reopen_someone_elses_enrollment(tmp_path):
         join_and_consent(client, STUDY, STUDY_ID="st-1", SESSION_ID="attempt-1")
         client.cookies.clear()
         stranger = client.get(f"/study/{STUDY}/join", params={"PROLIFIC_PID": PID}, follow_redirects=False)
-        assert stranger.status_code == 200 and "Consent form" in stranger.text and not client.cookies.get("dyad_study")
+        assert stranger.status_code == 409 and "taken part in this study already" in stranger.text
+        assert not client.cookies.get("dyad_study")
         guess = client.get(
             f"/study/{STUDY}/join", params={"PROLIFIC_PID": PID, "SESSION_ID": "attempt-2"}, follow_redirects=False
         )
-        assert guess.status_code == 200 and not client.cookies.get("dyad_study")
+        assert guess.status_code == 409 and not client.cookies.get("dyad_study")
+        fields = consent_fields(client.get(f"/study/{STUDY}/join").text)  # the plain link: a consent form
+        again = client.post(f"/study/{STUDY}/consent", json={"accept": True, **fields, "PROLIFIC_PID": PID})
+        assert again.status_code == 409 and "taken part" in again.json()["detail"]  # no second person for one id
+        db = open_database(client.app.state.settings.database_url)
+        try:
+            assert [p.prolific_pid for p in db.list_participants(1)] == [PID]
+        finally:
+            db.close()
         back = client.get(
             f"/study/{STUDY}/join", params={"PROLIFIC_PID": PID, "SESSION_ID": "attempt-1"}, follow_redirects=False
         )

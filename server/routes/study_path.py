@@ -21,7 +21,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from server.auth import new_participant_token, token_hash
 from server.schemas import ConsentIn, Ident, WithdrawIn
-from server.study_participants import StudyInfo, StudyParticipants, StudyPathError
+from server.study_participants import TAKEN_PART, StudyInfo, StudyParticipants, StudyPathError
 from web.pages import notice, render
 
 COOKIE = "dyad_study"
@@ -94,6 +94,10 @@ def join(
             studies.records.db.update_enrollment(e.id, token_hash=token_hash(token))
             redirect = RedirectResponse(studies.next_page(info, e), 303, headers=_PAGE)
             return _with_cookie(redirect, request, study, token)
+    if PROLIFIC_PID is not None and studies.prolific_enrolled(
+        info, PROLIFIC_PID
+    ):  # no second consent, no second person
+        raise StudyPathError(409, TAKEN_PART)
     if studies.full(info):
         raise StudyPathError(409, "this study has all the participants it needs; thank you")
     p = info.plan.protocol
