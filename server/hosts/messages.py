@@ -39,7 +39,7 @@ class HostSpec:
     viewer_port: int = 8100  # the first port tried (viser takes the next free one; 0: any)
     viewer_key: str | None = None  # the secret the relay presents to the viewer (server/viewer/viewer_key.py)
     queue_size: int = 256
-    snapshot_hz: float = 20.0
+    snapshot_hz: float = 10.0  # a status at most 0.1 s old; 20 Hz cost a session ~3.5 ms of CPU a second more
     version: int = WIRE_VERSION
 
     def __post_init__(self):

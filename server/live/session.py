@@ -6,8 +6,8 @@ The thread alone owns the world (its MjData and, with EGL, its camera renderer):
 loop, live and headless) with a paced clock (`PacedClock`, the `RealTimeClock` unless given another) and
 a `LiveParticipant` fed by this session's one InputQueue (the viewer's and the API's inputs, typed
 HumanInput messages). The viewer is published from the Session's `on_tick` in the step that applied a
-participant's input, or in which a body moved more than PUBLISH_MOVED_M since the last frame, and at
-least every third control step (~33 Hz) otherwise: at most one frame a step. The status panel is
+participant's input, or in which a body moved far, and at least every third control step (~33 Hz)
+otherwise, at most one frame a step, sending only what moved (`server.live.frames`). The status panel is
 refreshed four times a second. Pause blocks inside `on_tick` and re-anchors the clock on
 resume. Everything else talks to it through the thread-safe `submit` and the control methods, which only
 set flags; what comes out is `status()` (plain values) and the viewer.
@@ -30,6 +30,7 @@ import numpy as np
 
 from learning.hold_still import HoldStill
 from server.errors import SessionStartError, SessionStateError
+from server.live.frames import PUBLISH_EVERY, VIEWER_TOLERANCE, FrameSchedule
 from server.live.input_queue import InputQueue
 from server.live.pacing import LiveParticipant, PacedClock
 from sim.input_rules import InputRules
@@ -43,8 +44,7 @@ log = logging.getLogger(__name__)
 PUBLISHED_POSE_SLACK = 0.15  # [m]: a body may have moved since its last published position
 
 STATES = ("opening", "ready", "running", "paused", "finished", "stopped", "failed")
-PUBLISH_EVERY = 3  # control steps (10 ms) per viewer frame at the least: ~33 Hz
-PUBLISH_MOVED_M = 0.01  # [m]: a body this far from where the last frame drew it is published at once
+__all__ = ["PUBLISH_EVERY", "LiveSession"]  # PUBLISH_EVERY: server.live.frames's, where tests look for it
 STATUS_EVERY = 25  # control steps per status-panel refresh: 4 Hz
 STATE_WORDS = {  # what the participant's panel says in each state (running: what the robot is doing)
     "opening": "Connecting to the robot…",
@@ -102,11 +102,7 @@ class LiveSession:
         self._clock: PacedClock | None = None
         self._participant: LiveParticipant | None = None
         self._log: Any = None
-        self._ticks = 0
-        self._frame_tick = 0  # the tick of the last frame published
-        self._frame_taken = 0  # the participant's inputs taken up to the last frame
-        self._frame_pos = None  # every body's position [m] in the last frame (an (n, 3) array)
-        self.frames = {"input": 0, "motion": 0, "clock": 0}  # frames published, by what made them due
+        self._frames = FrameSchedule()
         self._step_ms = self._publish_ms = 0.0  # moving averages of the work per step and per publish
         self._thread = threading.Thread(target=self._run, name=f"live-{name}", daemon=True)
 
@@ -206,7 +202,7 @@ class LiveSession:
             "late_steps": self.late,
             "viewer_clients": viewer.client_count if viewer is not None else 0,
             "timing_ms": {"step": round(self._step_ms, 3), "publish": round(self._publish_ms, 3)},
-            "frames": dict(self.frames),  # viewer frames published, by what made them due
+            "frames": dict(self._frames.counts),  # viewer frames, by what made them due; unchanged: none sent
             "inputs": {
                 "queued": len(q),
                 "applied": self.applied,
@@ -254,7 +250,7 @@ class LiveSession:
         self.rules = self.world.rules
         self.robot = self.world.robot
         make_viewer = self._viewer_factory or SceneViewer
-        options = self._viewer_options()
+        options = {"pose_tolerance": VIEWER_TOLERANCE, **self._viewer_options()}
         if self.viewer_key is not None:
             options["viewer_key"] = self.viewer_key
         self.viewer = make_viewer(describe(self.world), self.submit, port=self._viewer_port, **options)
@@ -310,16 +306,17 @@ class LiveSession:
         self.late = clock.late_ticks
         if self.state == "paused" and not self._stop.is_set():
             self._hold(world)
-        self._ticks += 1
+        frames = self._frames
+        frames.ticks += 1
         t0 = time.perf_counter()
         poses = world.poses()
-        why = self._frame_due(poses, participant.taken)
+        pos = np.array([p.pos for p in poses])
+        why = frames.due(pos, participant.taken)
         if why is not None:
-            self._publish(poses)
-            self.frames[why] += 1
-            clock.frame_pending = True
+            self._publish(poses, why, pos)
+            clock.frame_pending = True  # an unchanged frame too: the picture is current, its lateness counts
             self._publish_ms += 0.1 * ((time.perf_counter() - t0) * 1e3 - self._publish_ms)
-        if self._ticks % STATUS_EVERY == 0:
+        if frames.ticks % STATUS_EVERY == 0:
             self._show_status()
 
     def _hold(self, world) -> None:
@@ -336,28 +333,16 @@ class LiveSession:
     def _on_pause(self, status: str) -> None:
         """Paused or running again (a study session marks its database row)."""
 
-    def _frame_due(self, poses, taken: int) -> str | None:
-        """Why this step publishes a frame ("input", "motion", "clock"), or None: the step that applied a
-        participant's input shows it at once; a body that moved far is shown at once; else the 30 Hz floor."""
-        if taken != self._frame_taken:
-            return "input"
-        if self._frame_pos is not None:
-            pos = np.array([p.pos for p in poses])
-            if pos.shape == self._frame_pos.shape and np.max(np.abs(pos - self._frame_pos)) > PUBLISH_MOVED_M:
-                return "motion"
-        if self._ticks - self._frame_tick >= PUBLISH_EVERY:
-            return "clock"
-        return None
-
-    def _publish(self, poses=None) -> None:
-        """A frame: poses to the viewer, and a snapshot for `status()` (read by other threads)."""
+    def _publish(self, poses=None, why: str | None = None, pos=None) -> None:
+        """A frame (`why` made it due; None: out of turn, a scene change): what moved to the viewer, and a
+        snapshot for `status()` (read by other threads)."""
         world = self.world
         poses = world.poses() if poses is None else poses
-        self._frame_tick = self._ticks
-        self._frame_taken = self._participant.taken if self._participant is not None else 0
-        self._frame_pos = np.array([p.pos for p in poses])
+        pos = np.array([p.pos for p in poses]) if pos is None else pos
         self._body_pos = {p.name: p.pos for p in poses}
-        self.viewer.publish(poses)
+        sent = self.viewer.publish(poses)
+        taken = self._participant.taken if self._participant is not None else 0
+        self._frames.shown(pos, taken, why, sent)
         self.viewer.show_presence(bool(world.person_present))  # a phase may bring the person to the table
         self._snapshot = {
             "sim_time": round(world.time, 4),

@@ -93,16 +93,29 @@ class BatchPoser:
         return p + quat_rotate(q, self.local_pos), quat_multiply(q, self.local_quat)
 
 
+@dataclass(frozen=True)
+class PoseTolerance:
+    """How far a body may move before the viewer's picture of it is sent again: `pos_m` [m] in any
+    coordinate, `quat` in any wxyz component (1e-3 is ~0.1 degrees)."""
+
+    pos_m: float = 1e-4
+    quat: float = 1e-3
+
+    def moved(self, sent: tuple[np.ndarray, np.ndarray], pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+        """Per body, whether it moved more than this since `sent` ((B, 3) pos, (B, 4) wxyz as last sent)."""
+        return (np.abs(pos - sent[0]).max(axis=1) > self.pos_m) | (np.abs(quat - sent[1]).max(axis=1) > self.quat)
+
+
 def stack_poses(poses: Sequence[Pose]) -> tuple[list[str], np.ndarray, np.ndarray]:
     """Names, (B, 3) positions and (B, 4) wxyz of the poses, plus the world frame (identity) if absent."""
     names = [p.name for p in poses]
-    pos = [np.asarray(p.pos, dtype=float) for p in poses]
-    quat = [np.asarray(p.quat, dtype=float) for p in poses]
+    pos = [p.pos for p in poses]
+    quat = [p.quat for p in poses]
     if WORLD not in names:
         names.append(WORLD)
         pos.append(np.zeros(3))
         quat.append(np.array([1.0, 0.0, 0.0, 0.0]))
-    return names, np.array(pos).reshape(-1, 3), np.array(quat).reshape(-1, 4)
+    return names, np.array(pos, dtype=float).reshape(-1, 3), np.array(quat, dtype=float).reshape(-1, 4)
 
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -124,5 +137,15 @@ def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors v by wxyz unit quaternions q (broadcast): v + 2w(u×v) + 2u×(u×v)."""
     q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
     w, u = q[..., :1], q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * _cross(u, v)
+    return v + w * t + _cross(u, t)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b over the last axis, broadcast (np.cross's checks cost more than the product for a few rows)."""
+    a, b = np.broadcast_arrays(a, b)
+    out = np.empty(a.shape)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out

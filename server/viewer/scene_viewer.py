@@ -26,7 +26,7 @@ import numpy as np
 
 from server.live.input_queue import LETTING_GO  # pass even before a round starts, as the queue keeps them
 from server.viewer.drag_plane import along_table
-from server.viewer.scene_batches import BatchPoser, GeomBatch, batch_geoms, stack_poses
+from server.viewer.scene_batches import BatchPoser, GeomBatch, PoseTolerance, batch_geoms, stack_poses
 from sim.geometry import GeomSpec, Pose
 from sim.inputs import Drag, Grab, HideCard, HumanInput, Presence, Press, Release, ShowCard
 
@@ -106,10 +106,12 @@ class SceneViewer:
         instructions: str = "",
         on_ready: Callable[[], object] | None = None,
         viewer_key: str | None = None,
+        pose_tolerance: PoseTolerance | None = None,
     ):
         """`instructions`: the protocol's text, shown in the panel. `on_ready`: a "Start the round" button
         (hidden until `show_ready`) for sessions the participant paces; it calls `on_ready()`.
-        `viewer_key`: the secret a client's handshake must carry (None: viser as shipped, any local client)."""
+        `viewer_key`: the secret a client's handshake must carry (None: viser as shipped, any local client).
+        `pose_tolerance`: what `publish` leaves unsent (None: every node, each time)."""
         import viser
 
         from server.viewer.viewer_key import keyed_server
@@ -125,6 +127,7 @@ class SceneViewer:
         # viser prints a banner with its own URL even when not verbose; that URL bypasses the app's
         # token check (and is unreachable off this machine), so keep it off the operator's console.
         self.viewer_key = viewer_key
+        self.pose_tolerance = pose_tolerance
         with contextlib.redirect_stdout(io.StringIO()), keyed_server(viewer_key):
             self.server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
         self.port = self.server.get_port()
@@ -134,6 +137,7 @@ class SceneViewer:
         self._card_timer: asyncio.TimerHandle | None = None
         self._moving: list[_Node] = []
         self._body_order: list[str] = []
+        self._sent: tuple[np.ndarray, np.ndarray] | None = None  # every body's (pos, wxyz) as last sent
         self.drag_targets: dict[str, tuple[str, int]] = {}  # body -> (scene node, instance) that drags it
         self.controls: dict[str, object] = {}  # the panel's inputs by role: show_card, hold_card, gripper, ...
         try:
@@ -213,14 +217,27 @@ class SceneViewer:
         async def _(event) -> None:
             self._on_drag(event, bodies, along_table=True)
 
-    def publish(self, poses: list[Pose]) -> None:
-        """Send the moving bodies' current poses (from the session thread, ~30 Hz)."""
+    def publish(self, poses: list[Pose]) -> int:
+        """Send the moving bodies' current poses (from the session thread); the number of nodes sent.
+
+        With a `pose_tolerance`, a node none of whose bodies moved more than it since that node was last
+        sent is not sent again (the picture is already that close), and when no node is, nothing is sent
+        at all: a resting scene costs neither the session's thread nor viser's serialising and sending."""
+        tolerance = self.pose_tolerance
         names, body_pos, body_quat = stack_poses(poses)
         if names != self._body_order:
             raise ValueError("the world's bodies changed; a new scene needs a new SceneViewer")
+        sent = self._sent
+        if tolerance is None or sent is None:
+            due = self._moving
+        else:
+            moved = tolerance.moved(sent, body_pos, body_quat)  # per body
+            if not moved.any():
+                return 0
+            due = [node for node in self._moving if moved[node.poser.body_index].any()]
         hidden_body = body_pos[:, 2] < HIDDEN_BELOW
         with self._lock, self.server.atomic():
-            for node in self._moving:
+            for node in due:
                 pos, quat = node.poser.poses(body_pos, body_quat)
                 node.handle.batched_positions = pos.astype(np.float32)
                 node.handle.batched_wxyzs = quat.astype(np.float32)
@@ -229,6 +246,12 @@ class SceneViewer:
                     node.handle.batched_scales = np.where(hidden[:, None], 0.0, node.poser.scale).astype(np.float32)
                     node.hidden = hidden
         self.server.flush()
+        if sent is None or due is self._moving:
+            self._sent = (body_pos, body_quat)
+        else:  # the bodies of the nodes sent are as sent now; the others as they were
+            index = np.unique(np.concatenate([node.poser.body_index for node in due]))
+            sent[0][index], sent[1][index] = body_pos[index], body_quat[index]
+        return len(due)
 
     # -- panels ---------------------------------------------------------------------------------------
     def _add_gui(self) -> None:
