@@ -35,7 +35,18 @@ def consent_fields(page: str) -> dict:
     return {"version": version.group(1).strip('"'), "text_hash": version.group(2)}
 
 
-def join_and_consent(client: TestClient, study: str, pid: str | None = PID, **ids) -> dict:
+def next_pid(client: TestClient, study: str) -> str:
+    """The Prolific id of the next person to join `study` on this client: PID for the first, then PID-2,
+    PID-3... (one id is one participant: the studio refuses a second consent for an id enrolled)."""
+    joined = client.__dict__.setdefault("_dyad_people", {})
+    joined[study] = joined.get(study, 0) + 1
+    return PID if joined[study] == 1 else f"{PID}-{joined[study]}"
+
+
+def join_and_consent(client: TestClient, study: str, pid: str | None = "", **ids) -> dict:
+    """A new person joins `study` by its link and consents; `pid` "" (the default) gives them their own
+    Prolific id (`next_pid`), None none."""
+    pid = next_pid(client, study) if pid == "" else pid
     params = {"PROLIFIC_PID": pid, **ids} if pid else dict(ids)
     page = client.get(f"/study/{study}/join", params=params)
     assert page.status_code == 200, page.text
