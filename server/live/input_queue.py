@@ -5,6 +5,7 @@ a grab or a release must never be lost. So only `Drag` events are droppable: whe
 oldest queued drag goes first (a newer target supersedes it anyway). Other events are always accepted up
 to a hard cap of twice the size, beyond which `put` refuses them (the API answers 429) rather than
 dropping them silently. `clear` (a paced session starting its round) keeps the events that let go.
+`arrived` is set while something is queued: the session's clock wakes on it to apply an input at once.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ class InputQueue:
         self.maxsize = maxsize
         self._items: deque[HumanInput] = deque()
         self._lock = threading.Lock()
+        self.arrived = threading.Event()  # set while an event is queued
         self.dropped = 0  # drags dropped because the queue was full
         self.refused = 0  # other events refused at the hard cap
         self.coalesced = 0  # queued drags skipped because a newer drag followed them
@@ -41,6 +43,7 @@ class InputQueue:
                     self.refused += 1
                     return False
             self._items.append(event)
+            self.arrived.set()
             return True
 
     def take(self) -> list[HumanInput]:
@@ -56,6 +59,8 @@ class InputQueue:
             while isinstance(event, Drag) and self._items and isinstance(self._items[0], Drag):
                 event = self._items.popleft()
                 self.coalesced += 1
+            if not self._items:
+                self.arrived.clear()
             return [event]
 
     def clear(self) -> int:
@@ -65,6 +70,8 @@ class InputQueue:
             kept = [e for e in self._items if isinstance(e, LETTING_GO)]
             n = len(self._items) - len(kept)
             self._items = deque(kept)
+            if not kept:
+                self.arrived.clear()
             return n
 
     def pending(self) -> list[HumanInput]:

@@ -5,11 +5,15 @@ parts a live session does not share with a headless run).
 the viewer and the API submit: the one queue between them and the session), one event per control step (a
 simulated person's too, given as its `feed`: the conformance test's). `PacedClock` is the `RealTimeClock`
 (or a given clock), counting the control steps and viewer frames that ran behind real time (the live
-benchmark reads these).
+benchmark reads these). Given the queue's `arrived` event, it ends the wait for the next control step
+when an input arrives: that step runs at once, up to one step ahead of real time, so the person's input
+is applied and shown without waiting out the rest of the 10 ms (the step is the same one in simulated
+time either way: what the session computes and records does not change, only when on the wall clock).
 """
 
 from __future__ import annotations
 
+import threading
 import time
 
 from server.live.input_queue import InputQueue
@@ -54,12 +58,20 @@ class PacedClock:
     """A session clock (the real-time one unless given another: a test's FastClock), counting control steps
     and viewer frames that ran behind it, and the stalls it gave up catching up on (`slips`)."""
 
-    def __init__(self, inner: RealTimeClock | FastClock | None = None) -> None:
+    def __init__(
+        self, inner: RealTimeClock | FastClock | None = None, wake: threading.Event | None = None, step: float = 0.01
+    ) -> None:
+        """`wake`: set when an input is queued (the next step then begins at once, at most `step` [s] of
+        simulated time ahead of real time); None: every step waits for its time."""
         self.inner = inner if inner is not None else RealTimeClock()
         self.realtime = self.inner.realtime
         self.ticks = self.late_ticks = self.frames = self.late_frames = 0
+        self.early = 0  # steps begun before their time because an input had arrived
         self.frame_pending = False  # set by a step that published a frame: its lateness is the frame's
         self.resumed_at = time.perf_counter()
+        self._wake, self._step = wake, step
+        self._anchor = (time.perf_counter(), 0.0)  # (wall, sim time) as the inner clock's, followed here
+        self._slips_seen = 0
 
     @property
     def slips(self) -> int:
@@ -71,9 +83,16 @@ class PacedClock:
 
     def start(self, sim_time: float) -> None:
         self.inner.start(sim_time)
+        self._anchor = (time.perf_counter(), sim_time)
 
     def wait_until(self, sim_time: float) -> float:
-        late = self.inner.wait_until(sim_time)
+        if self._wake is not None and self.realtime and self._woken(sim_time):
+            late = 0.0
+            self.early += 1
+        else:
+            late = self.inner.wait_until(sim_time)
+            if self.slips != self._slips_seen:  # the inner clock re-anchored at this step
+                self._slips_seen, self._anchor = self.slips, (time.perf_counter(), sim_time)
         self.ticks += 1
         self.late_ticks += late > LATE_TICK
         if self.frame_pending:
@@ -82,3 +101,14 @@ class PacedClock:
             self.late_frames += late > LATE_FRAME
         self.resumed_at = time.perf_counter()
         return late
+
+    def _woken(self, sim_time: float) -> bool:
+        """Wait for `sim_time` or an input, whichever is first; True when an input ended the wait early."""
+        wall0, sim0 = self._anchor
+        ahead = wall0 + (sim_time - sim0) / getattr(self.inner, "speed", 1.0) - time.perf_counter()
+        if ahead <= 0.0:
+            return False  # on time or late: the inner clock counts it
+        if ahead > self._step:  # the last step began early: not more than one step ahead of real time
+            time.sleep(ahead - self._step)
+            ahead = self._step
+        return self._wake.wait(ahead)

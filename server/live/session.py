@@ -210,6 +210,7 @@ class LiveSession:
                 "dropped": q.dropped,
                 "refused": q.refused,
                 "coalesced": q.coalesced,
+                "early_steps": self._clock.early if self._clock is not None else 0,  # begun at an input's arrival
                 "last_rejection": self.last_rejection,
             },
             **self._snapshot,
@@ -280,7 +281,7 @@ class LiveSession:
         """The `Session` of this live session: its world, `learner`, the person through the InputQueue
         (`wait(episode)` holds each episode until they start it), the paced clock, `log`."""
         self._participant = LiveParticipant(schedule.code, self.inputs, wait, self._feed)
-        self._clock = PacedClock(self._base_clock)
+        self._clock = PacedClock(self._base_clock, self.inputs.arrived, self.world.config.control_dt)
         self._log = log
         scenario = self.world.scenario.name
         session = Session(
