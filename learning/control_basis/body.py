@@ -39,13 +39,33 @@ def self_points(kinematics: Any, joint_pos: dict[str, np.ndarray], spacing: floa
     return np.array(points), np.array(radii)
 
 
-def body_mask(points: np.ndarray, radii: np.ndarray, R: np.ndarray, p: np.ndarray, camera: Any) -> np.ndarray:
-    """(H, W) bool: the discs of `points` (world frame, `radii` [m]) seen by a pinhole `camera` at
-    (R_world_cam, p_world_cam)."""
+def _discs(points: np.ndarray, radii: np.ndarray, R: np.ndarray, p: np.ndarray, camera: Any):
+    """The image discs of `points`: centres (u, v) [px] and radii [px], of the points in front of the camera."""
     pc = (points - p) @ R
     ok = pc[:, 2] > 0.05
     uv = camera.focal * pc[ok, :2] / pc[ok, 2:3] + (camera.width / 2, camera.height / 2)
-    r = camera.focal * radii[ok] / pc[ok, 2]
+    return uv, camera.focal * radii[ok] / pc[ok, 2]
+
+
+def body_mask_at(points, radii, R, p, camera: Any, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    """`body_mask(...)[ys, xs]`, computed only at those pixels: each pixel centre tested against every disc
+    (the same test, so the same answer), unless that is more work than drawing the discs."""
+    uv, r = _discs(points, radii, R, p, camera)
+    if len(ys) * len(r) > 200_000:
+        return body_mask(points, radii, R, p, camera)[ys, xs]
+    # Discs whose bounding box misses every pixel asked about cannot hold one of them.
+    near = (uv[:, 0] + r >= xs.min()) & (uv[:, 0] - r <= xs.max() + 1) & (uv[:, 1] + r >= ys.min())
+    near &= uv[:, 1] - r <= ys.max() + 1
+    uv, r = uv[near], r[near]
+    du = (xs + 0.5)[:, None] - uv[None, :, 0]
+    dv = (ys + 0.5)[:, None] - uv[None, :, 1]
+    return (dv**2 + du**2 <= (r * r)[None, :]).any(axis=1)
+
+
+def body_mask(points: np.ndarray, radii: np.ndarray, R: np.ndarray, p: np.ndarray, camera: Any) -> np.ndarray:
+    """(H, W) bool: the discs of `points` (world frame, `radii` [m]) seen by a pinhole `camera` at
+    (R_world_cam, p_world_cam)."""
+    uv, r = _discs(points, radii, R, p, camera)
     W, H = camera.width, camera.height
     mask = np.zeros((H, W), bool)
     for (u, v), rad in zip(uv, r, strict=True):  # one disc per point, drawn in its bounding box

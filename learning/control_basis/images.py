@@ -59,7 +59,7 @@ def downsample(img: np.ndarray, width: int) -> tuple[np.ndarray, int]:
     if k == 1:
         return img, 1
     h, w = H // k, W // k
-    acc = np.zeros((h, w, img.shape[2]), np.uint32)
+    acc = np.zeros((h, w, img.shape[2]), np.uint16 if k <= 16 else np.uint32)  # k² x 255 fits
     for i in range(k):
         for j in range(k):
             acc += img[i : h * k : k, j : w * k : k]
@@ -76,7 +76,10 @@ def foreground_mask(image, background, valid=None, threshold: float = 30.0, open
     """Pixels whose colour differs from the background by more than `threshold` in some channel; the
     opening (erode, then dilate, with a 3×3 cross) drops one-pixel lines along edges, which a background
     shifted by a fraction of a pixel leaves."""
-    diff = np.abs(image.astype(float) - background.astype(float)).max(axis=2) > threshold
+    over = np.abs(np.subtract(image, background, dtype=np.float64)) > threshold  # no float copies first
+    diff = over[..., 0]
+    for c in range(1, over.shape[2]):
+        diff = diff | over[..., c]
     if valid is not None:
         diff &= valid
     return _cross(_cross(diff, True), False) & diff if opening else diff
@@ -112,9 +115,13 @@ def _bilinear(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> tuple[np.n
     valid = (r0 >= 0) & (r0 < H - 1) & (c0 >= 0) & (c0 < W - 1)
     r0, c0 = np.clip(r0, 0, H - 2), np.clip(c0, 0, W - 2)
     fr, fc = (rows - r0)[..., None], (cols - c0)[..., None]
-    f = img.astype(np.float32)
-    left = f[r0, c0] * (1 - fr) + f[r0 + 1, c0] * fr
-    right = f[r0, c0 + 1] * (1 - fr) + f[r0 + 1, c0 + 1] * fr
+    f, i = img.astype(np.float32).reshape(H * W, -1), r0 * W + c0
+
+    def at(flat: np.ndarray) -> np.ndarray:  # np.take along rows: the same values as f[r, c], ~8x faster
+        return np.take(f, flat, axis=0)
+
+    left = at(i) * (1 - fr) + at(i + W) * fr
+    right = at(i + 1) * (1 - fr) + at(i + W + 1) * fr
     out = left * (1 - fc) + right * fc
     return out, valid
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis.body import body_mask, self_points
+from learning.control_basis.body import body_mask_at, self_points
 from learning.control_basis.images import (
     CAMERA_IN_BODY,
     BackgroundModel,
@@ -166,7 +166,7 @@ class Perception:
             self._self_cache = points, radii
         points, radii = self._self_cache
         R, p = camera_pose(self.kinematics, head, self.config.cameras[cam])
-        return body_mask(points, radii, R, p, camera)[ys, xs]
+        return body_mask_at(points, radii, R, p, camera, ys, xs)
 
     def _segment(self, frame: Any, head: np.ndarray, joints) -> tuple[dict, dict, dict, np.ndarray | None]:
         cfg = self.config
@@ -186,7 +186,7 @@ class Perception:
                 continue
             raw = foreground_mask(img, *bg, cfg.threshold, opening=False)
             fg = dilate(erode(raw)) & raw
-            orange = self._orange(img)
+            orange = self._orange(img, dilate(fg, 2))  # only near the foreground: all that is read of it
             min_px = max(2, int(cfg.min_area * H * W))
             near_ball = dilate(fg & orange, 2)
             # The ball from every orange pixel near the orange foreground (the opening's cross nibbles a
@@ -216,13 +216,18 @@ class Perception:
                 other[cam] = others[0]
         return segs, obj, other, (np.mean(target, axis=0) if target else None)
 
-    def _orange(self, img: np.ndarray) -> np.ndarray:
+    def _orange(self, img: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
+        """Pixels of the ball's colour; with `where`, tested there only (False elsewhere)."""
         cfg = self.config
-        rgb = img.astype(float)
-        total = rgb.sum(axis=2)
+        rgb = img.astype(float) if where is None else img[where].astype(float)
+        total = rgb.sum(axis=-1)
         chroma = rgb / np.maximum(total, 1e-9)[..., None]
-        close = np.linalg.norm(chroma - cfg.object_chromaticity, axis=2) < cfg.chromaticity_tolerance
-        return close & (total > cfg.min_brightness)
+        close = np.linalg.norm(chroma - cfg.object_chromaticity, axis=-1) < cfg.chromaticity_tolerance
+        if where is None:
+            return close & (total > cfg.min_brightness)
+        out = np.zeros(img.shape[:2], bool)
+        out[where] = close & (total > cfg.min_brightness)
+        return out
 
     def _refine(self, full: np.ndarray, seg: Segment, k: int) -> Segment:
         """The ball's segment at the camera's own resolution: the orange pixels in a window around the
