@@ -28,12 +28,17 @@ def approach_frame(shoulder: np.ndarray, target: np.ndarray, current_x: np.ndarr
     x /= max(np.linalg.norm(x), 1e-9)
     if current_x is not None and x @ current_x < 0:
         x = -x
-    return np.column_stack((x, np.cross(z, x), z))
+    y = np.array((z[1] * x[2] - z[2] * x[1], z[2] * x[0] - z[0] * x[2], z[0] * x[1] - z[1] * x[0]))  # z × x
+    return np.column_stack((x, y, z))
 
 
 def orientation_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
     """½ Σ r_i × r_d,i over the three axes: the rotation vector from R to R_d for small angles [rad]."""
-    return 0.5 * sum(np.cross(R[:, i], R_d[:, i]) for i in range(3))
+    # np.cross's own products and differences, for the three columns at once (its per-call overhead was
+    # most of the reach's orientation error)
+    a, b = R, R_d
+    c = np.stack((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
+    return 0.5 * (c[:, 0] + c[:, 1] + c[:, 2])
 
 
 class HandOrientationController(Controller):

@@ -191,7 +191,10 @@ class Controller(ABC):
         if e is None:
             return None
         J = self.jacobian(ctx)
-        dq = self.gain * damped_pinv(J, self.damping) @ e
+        if self.damping == 0.0 and type(self).jacobian is Controller.jacobian:
+            dq = self.gain * e  # J = I: pinv(I) is I exactly, and SVD-ing it was a third of the arm's time
+        else:
+            dq = self.gain * damped_pinv(J, self.damping) @ e
         if self.max_speed is not None:
             dq = dq * min(1.0, self.max_speed / max(float(np.abs(dq).max()), 1e-12))
         return dq, J
