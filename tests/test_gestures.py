@@ -169,3 +169,20 @@ def test_the_learner_config_is_strict_and_its_state_round_trips():
     assert copy.subs["gaze"].q.value_dict(("X", "1", "0")) == learner.subs["gaze"].q.value_dict(("X", "1", "0"))
     assert copy.boundary.threshold == 1.14 and not copy.background_learned
     assert learner.skeleton_action(("1", "X", "X", "0"), "st_obj") == "st_human"  # the gaze policy's step
+
+
+def test_the_colour_table_is_the_colour_test_on_every_pixel():
+    """The memoised colour test gives the whole-image test's mask bit for bit: on every colour of a
+    random image and on colours at the tolerance's edge, learnt in one image and looked up in the next."""
+    from learning.gestures.colour_table import ColourTable, colour_test
+    from learning.gestures.perception import OBJECT_CHROMATICITY
+
+    rng = np.random.default_rng(3)
+    for want in OBJECT_CHROMATICITY.values():
+        edge = np.clip(np.round(np.outer(rng.uniform(60, 700, 4000), want) + rng.normal(0, 12, (4000, 3))), 0, 255)
+        images = [rng.integers(0, 256, (60, 80, 3), dtype=np.uint8), edge.astype(np.uint8).reshape(50, 80, 3)]
+        table = ColourTable(want, 0.07, 40.0)
+        for image in [*images, *images[::-1]]:
+            expected = colour_test(image, np.asarray(want), 0.07, 40.0)
+            assert np.array_equal(table.mask(image), expected)
+        assert colour_test(images[1], np.asarray(want), 0.07, 40.0).any()  # the edge case holds hits

@@ -18,6 +18,7 @@ import numpy as np
 
 from learning.control_basis.images import PinholeCamera, camera_pose, downsample, find_segments, triangulate_consistent
 from learning.control_basis.perception import Perception, PerceptionConfig
+from learning.gestures.colour_table import ColourTable
 
 # rgb / (r + g + b) of the dexter_gestures objects as the cameras see them under the scene's white light
 OBJECT_CHROMATICITY = {
@@ -59,6 +60,7 @@ class GesturePerception:
         self.kinematics, self.config = kinematics, config or GesturePerceptionConfig()
         self.base = Perception(kinematics, self.config.base)
         self.target: str | None = None
+        self._colours: dict[str, ColourTable] = {}  # object -> its colour test, memoised per colour
         self.begin_episode(None)
 
     def begin_episode(self, target: str | None) -> None:
@@ -78,11 +80,12 @@ class GesturePerception:
 
     def _object_segments(self, image: np.ndarray):
         cfg = self.config
-        rgb = image.astype(float)
-        total = rgb.sum(axis=2)
-        chroma = rgb / np.maximum(total, 1e-9)[..., None]
-        want = np.asarray(cfg.objects[self.target], float)
-        mask = (np.linalg.norm(chroma - want, axis=2) < cfg.tolerance) & (total > cfg.min_brightness)
+        table = self._colours.get(self.target)
+        if table is None:
+            table = self._colours[self.target] = ColourTable(
+                cfg.objects[self.target], cfg.tolerance, cfg.min_brightness
+            )
+        mask = table.mask(image)
         H, W = mask.shape
         segs = [s for s in find_segments(mask, image, cfg.min_area_px) if s.area <= cfg.max_area * H * W]
         return segs[0] if segs else None
