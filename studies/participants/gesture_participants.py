@@ -23,6 +23,7 @@ of `dominant_eye_bias_rad`, until they realise, `p_realise` per round), bored_te
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
@@ -42,6 +43,16 @@ GESTURE_PROFILES = ("naive", "knowledgeable", "robot_experienced", "bored_tester
 SPEED = 0.5  # [m/s] of a hand carrying an object
 EYE = np.array([0.081, 0.0, 0.0])  # midway between Dexter's cameras in its tilt body [m]
 AVATAR_EYES = 1.65  # [m] above the avatar's feet
+
+
+def _norm(v: np.ndarray) -> float:
+    """|v| of a 3- or 2-vector: what np.linalg.norm computes for one (sqrt of v.v), without its overhead."""
+    return math.sqrt(float(v @ v))
+
+
+def _unit_clip(x: float) -> float:
+    """x clipped to [-1, 1], as np.clip does, for a scalar."""
+    return min(max(float(x), -1.0), 1.0)
 
 
 @dataclass(frozen=True)
@@ -170,7 +181,7 @@ class GestureParticipant:
         if d[2] > -1e-3:
             return None
         point = origin + d * (z - origin[2]) / d[2]
-        name, dist = min(((n, np.linalg.norm(p[:2] - point[:2])) for n, p in objects.items()), key=lambda t: t[1])
+        name, dist = min(((n, _norm(p[:2] - point[:2])) for n, p in objects.items()), key=lambda t: t[1])
         return name if dist < 0.3 else None
 
     def _along(self, view: PersonView, origin: np.ndarray, direction: np.ndarray, noise: float) -> str | None:
@@ -180,7 +191,7 @@ class GestureParticipant:
         best, dist = None, 0.3
         for name, p in view.objects().items():
             along = float((p - origin) @ d)
-            off = float(np.linalg.norm(p - origin - along * d))
+            off = _norm(p - origin - along * d)
             if along > 0 and off < dist:
                 best, dist = name, off
         return best
@@ -191,15 +202,15 @@ class GestureParticipant:
         eye, gaze = view.body_position("head_tilt") + R @ EYE, R[:, 0]
         person = view.body_position("avatar") + [0.0, 0.0, AVATAR_EYES]
         reaching = any(
-            np.linalg.norm(view.body_position(f"{side}_hand_palm") - h[0]) >= 0.002 for side, h in self._hands.items()
+            _norm(view.body_position(f"{side}_hand_palm") - h[0]) >= 0.002 for side, h in self._hands.items()
         )
-        if self._fix_dir is None or np.arccos(np.clip(gaze @ self._fix_dir, -1, 1)) > 0.03:
+        if self._fix_dir is None or np.arccos(_unit_clip(gaze @ self._fix_dir)) > 0.03:
             self._fix_dir, self._fix_since = gaze.copy(), t  # the head moves: no fixation yet
         elif t - self._fix_since > 0.3:
             if self._fixation == "person":
                 self._contact_at = t  # it is looking at me (eye contact lasts as long as the look)
-            to_person = (person - eye) / np.linalg.norm(person - eye)
-            at_person = np.arccos(np.clip(gaze @ to_person, -1, 1)) < 0.4
+            to_person = (person - eye) / _norm(person - eye)
+            at_person = np.arccos(_unit_clip(gaze @ to_person)) < 0.4
             target = "person" if at_person else self._read(view, eye, gaze, 0.0)
             if target != self._fixation and target is not None:
                 self._fixation = target
@@ -221,12 +232,12 @@ class GestureParticipant:
         for side in ("left", "right"):
             palm, shoulder = view.body_position(f"{side}_hand_palm"), view.body_position(f"{side}_wam_link1")
             prev = self._hands.get(side)
-            still = prev is not None and np.linalg.norm(palm - prev[0]) < 0.002
+            still = prev is not None and _norm(palm - prev[0]) < 0.002
             since = prev[1] if still else t
             extended = palm[0] - shoulder[0] > 0.6 and palm[2] < shoulder[2] + 0.3
             was, target = (prev[2], prev[3]) if prev is not None else (False, None)
             if extended and still and t - since > 0.3 and not was:
-                d = (palm - shoulder) / np.linalg.norm(palm - shoulder)
+                d = (palm - shoulder) / _norm(palm - shoulder)
                 target = self._along(view, shoulder, d, self.rng.normal(0.0, p.point_noise_rad))
                 self.round["events"] += 1
                 contact = t - self._contact_at < p.window_s
