@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from learning.control_basis.images import PinholeCamera, camera_pose, downsample, find_segments, triangulate_consistent
+from learning.control_basis.images import PinholeCamera, camera_pose, find_segments, triangulate_consistent
 from learning.control_basis.perception import Perception, PerceptionConfig
 from learning.gestures.colour_table import ColourTable
 
@@ -28,6 +28,13 @@ OBJECT_CHROMATICITY = {
     "green_box": (0.15, 0.65, 0.20),
 }
 FEATURES = ("obj_x", "obj_y", "obj_z", "obj_area", "other_x", "other_y", "other_area")
+
+
+def _processed_size(image: np.ndarray, width: int) -> tuple[int, int]:
+    """(W, H) of `image` block-averaged as seed 001's perception segments it (`downsample`'s factor)."""
+    H, W = image.shape[:2]
+    k = max(1, int(round(W / width)))
+    return W // k, H // k
 
 
 @dataclass(frozen=True)
@@ -115,9 +122,9 @@ class GesturePerception:
         cfg = self.config
         humans, objects = [], {}
         for cam, seg in base_percept.other.items():
-            img = downsample(frame.images[cam], cfg.base.process_width)[0]
-            humans.append(PinholeCamera(img.shape[1], img.shape[0], cfg.base.fovy_deg).normalised(seg.centroid))
-            self._human_area = max(self._human_area, seg.area / (img.shape[0] * img.shape[1]))
+            W, H = _processed_size(frame.images[cam], cfg.base.process_width)
+            humans.append(PinholeCamera(W, H, cfg.base.fovy_deg).normalised(seg.centroid))
+            self._human_area = max(self._human_area, seg.area / (H * W))
         if self.target is not None:
             areas = {}
             for cam in cfg.base.cameras:
