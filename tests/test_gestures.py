@@ -186,3 +186,35 @@ def test_the_colour_table_is_the_colour_test_on_every_pixel():
             expected = colour_test(image, np.asarray(want), 0.07, 40.0)
             assert np.array_equal(table.mask(image), expected)
         assert colour_test(images[1], np.asarray(want), 0.07, 40.0).any()  # the edge case holds hits
+
+
+def _sweep(folder: Path, protocol: str, summaries: dict) -> Path:
+    seeds = []
+    for seed, summary in summaries.items():
+        if summary is not None:
+            (folder / f"seed-{seed}").mkdir(parents=True)
+            (folder / f"seed-{seed}" / "summary.json").write_text(json.dumps(summary))
+        seeds.append({"seed": seed, "folder": f"seed-{seed}"})
+    (folder / "sweep.json").write_text(json.dumps({"protocol": protocol, "protocol_hash": "cd" * 32, "seeds": seeds}))
+    return folder
+
+
+def test_the_claim_tables_of_a_gaze_and_a_pointing_sweep(tmp_path, capsys):
+    from studies.results.gestures import main
+
+    policy = ["ST(human)", "ST(obj)", "ST(human)", "ST(obj)"]
+    gaze = {"greedy_policy": policy, "test_success_rate": 0.6, "test_success_ci95": [0.5, 0.7],
+            "boundary_x_m": 1.2, "reach_limit_m": 1.12}  # fmt: skip
+    pointing = {"training_episodes_to_policy": 12, "reused_skeleton_success_rate": 0.5, "test_success_rate": 0.8,
+                "greedy_policy": ["ST(human)", "RG(obj)"], "boundary_x_m": 1.2, "reach_limit_m": 1.12}  # fmt: skip
+    g = _sweep(tmp_path / "g", "gaze", {20: gaze, 21: {**gaze, "greedy_policy": ["ST(obj)"], "test_success_rate": 0.9}})
+    p = _sweep(
+        tmp_path / "p", "pointing", {20: pointing, 21: {**pointing, "training_episodes_to_policy": None}, 22: None}
+    )
+    assert main(["--tables", str(g), str(p)]) == 0
+    out = capsys.readouterr().out
+    assert "| gaze greedy policy alternates ST(human) and ST(obj) | 1 | 21 (greedy policy ST(obj)) |" in out
+    assert "| gaze boundary within 0.15 m beyond the reach limit | 2 | none |" in out
+    fails = "21 (to policy None, greedy policy ST(human) → RG(obj)); 22 (no summary: the run failed)"
+    assert f"| pointing policy within 30 training episodes | 1 | {fails} |" in out
+    assert "| pointing test success above gaze's | 1 | 21 (pointing 0.8, gaze 0.9) |" in out  # seeds both ran

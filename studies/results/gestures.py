@@ -5,11 +5,16 @@ gaze: `greedy_policy` (000 Fig. 5), `test_success_rate` against `baseline` 0.25 
 `learning_curve` (Fig. 6). pointing: `training_episodes_to_policy`, `test_success_rate` (Fig. 10),
 `reused_skeleton_success_rate`, `greedy_policy` (Fig. 9). Both: `boundary_x_m`, the decision tree's
 boundary on the object's x, and the arm-length trials behind it.
+
+The claims: `gaze_claims` and `pointing_claims` (what one summary decides, counted by a sweep), `check`
+(one seed's gaze and pointing together), `why` (the values a failed claim was judged on) and `tables`
+(the per-claim tables of a gaze and a pointing sweep: python -m studies.results.gestures --tables G P).
 """
 
 from __future__ import annotations
 
 from collections import defaultdict
+from pathlib import Path
 from typing import Any
 
 from studies.protocols.protocol import Protocol
@@ -165,14 +170,32 @@ def key_results(protocol: Protocol, results: dict[str, list[EpisodeResult]], run
     return out
 
 
+GAZE_POLICY = "gaze greedy policy alternates ST(human) and ST(obj)"
+GAZE_ABOVE = "gaze test success above the baseline 0.25, with its Wilson 95 % interval"
+POINTING_POLICY = "pointing policy within 30 training episodes"
+SKELETON = "reused skeleton measured"
+POINTING_ABOVE = "pointing test success above gaze's"
+BOUNDARIES = "boundaries within 0.15 m beyond the reach limit"
+BOUNDARY = "{} boundary within 0.15 m beyond the reach limit"  # one protocol's, decided by its summary alone
+BOUNDARY_BEYOND_M = 0.15  # g separates touches from failures: fingertips reach past sim/reach.py's grasp point
+
+
+def boundary_beyond_reach(summary: dict[str, Any], reach: float | None = None) -> bool:
+    """The learned boundary lies beyond the world's reach limit (`reach`, default the summary's own), by
+    less than BOUNDARY_BEYOND_M."""
+    b = summary.get("boundary_x_m")
+    if reach is None:
+        reach = summary.get("reach_limit_m") or 0.0
+    return b is not None and 0.0 < b - reach < BOUNDARY_BEYOND_M
+
+
 def gaze_claims(gaze: dict[str, Any]) -> dict[str, bool]:
     """The claims of 000 that a gaze summary decides alone (a sweep of gaze counts these)."""
     ci = gaze.get("test_success_ci95") or [0.0, 0.0]
     return {
-        "gaze greedy policy alternates ST(human) and ST(obj)": alternates(gaze.get("greedy_policy") or [], GAZE),
-        "gaze test success above the baseline 0.25, with its Wilson 95 % interval": (gaze.get("test_success_rate") or 0)
-        > BASELINE
-        and ci[0] > BASELINE,
+        GAZE_POLICY: alternates(gaze.get("greedy_policy") or [], GAZE),
+        GAZE_ABOVE: (gaze.get("test_success_rate") or 0) > BASELINE and ci[0] > BASELINE,
+        BOUNDARY.format("gaze"): boundary_beyond_reach(gaze),
     }
 
 
@@ -180,26 +203,76 @@ def pointing_claims(pointing: dict[str, Any]) -> dict[str, bool]:
     """The claims of 000 that a pointing summary decides alone (a sweep of pointing counts these)."""
     steps = pointing.get("training_episodes_to_policy")
     return {
-        "pointing policy within 30 training episodes": steps is not None and steps <= 30,
-        "reused skeleton measured": pointing.get("reused_skeleton_success_rate") is not None,
+        POINTING_POLICY: steps is not None and steps <= 30,
+        SKELETON: pointing.get("reused_skeleton_success_rate") is not None,
+        BOUNDARY.format("pointing"): boundary_beyond_reach(pointing),
     }
+
+
+def pointing_above_gaze(gaze: dict[str, Any], pointing: dict[str, Any]) -> bool:
+    return (pointing.get("test_success_rate") or 0) > (gaze.get("test_success_rate") or 1)
 
 
 def check(gaze: dict[str, Any], pointing: dict[str, Any]) -> dict[str, bool]:
     """The claims of 000 the issue asks to show, for one seed's gaze and pointing summaries."""
+    g, p = gaze_claims(gaze), pointing_claims(pointing)
     reach = gaze.get("reach_limit_m") or 0.0
-    alone = {**gaze_claims(gaze), **pointing_claims(pointing)}
-    order = list(alone)[:3] + ["pointing test success above gaze's"] + list(alone)[3:]
-    both = {
-        "pointing test success above gaze's": (pointing.get("test_success_rate") or 0)
-        > (gaze.get("test_success_rate") or 1),
-        # g separates touches from failures: fingertips reach past the grasp point of sim/reach.py's limit
-        "boundaries within 0.15 m beyond the reach limit": all(
-            s.get("boundary_x_m") is not None and 0.0 < s["boundary_x_m"] - reach < 0.15 for s in (gaze, pointing)
-        ),
+    return {
+        GAZE_POLICY: g[GAZE_POLICY],
+        GAZE_ABOVE: g[GAZE_ABOVE],
+        POINTING_POLICY: p[POINTING_POLICY],
+        POINTING_ABOVE: pointing_above_gaze(gaze, pointing),
+        SKELETON: p[SKELETON],
+        BOUNDARIES: all(boundary_beyond_reach(s, reach) for s in (gaze, pointing)),
     }
-    claims = {**alone, **both}
-    return {name: claims[name] for name in [*order, "boundaries within 0.15 m beyond the reach limit"]}
+
+
+def why(claim: str, summary: dict[str, Any]) -> str:
+    """The values a failed claim was judged on, for a sweep's claim table (studies.results.claim_table)."""
+    if claim == GAZE_POLICY:
+        return f"greedy policy {' → '.join(summary.get('greedy_policy') or []) or 'none'}"
+    if claim == GAZE_ABOVE:
+        return f"test success {summary.get('test_success_rate')}, interval {summary.get('test_success_ci95')}"
+    if claim == POINTING_POLICY:
+        policy = " → ".join(summary.get("greedy_policy") or []) or "none"
+        return f"to policy {summary.get('training_episodes_to_policy')}, greedy policy {policy}"
+    if claim == SKELETON:
+        return f"reused_skeleton_success_rate {summary.get('reused_skeleton_success_rate')}"
+    if claim in (BOUNDARY.format("gaze"), BOUNDARY.format("pointing")):
+        return f"boundary_x_m {summary.get('boundary_x_m')}, reach limit {summary.get('reach_limit_m')}"
+    return ""
+
+
+def paired_rows(gaze: list[tuple[int, dict | None]], pointing: list[tuple[int, dict | None]]) -> list[tuple]:
+    """The claim two sweeps decide together (on the seeds both ran), as claim_table's rows."""
+    g, p = dict(gaze), dict(pointing)
+    seeds = [s for s in g if s in p]
+    fails = []
+    for s in seeds:
+        if g[s] is None or p[s] is None:
+            fails.append(f"{s} (no summary: the run failed)")
+        elif not pointing_above_gaze(g[s], p[s]):
+            fails.append(f"{s} (pointing {p[s].get('test_success_rate')}, gaze {g[s].get('test_success_rate')})")
+    return [(POINTING_ABOVE, len(seeds) - len(fails), len(seeds), "; ".join(fails) or "none")]
+
+
+def tables(gaze_folder: Path, pointing_folder: Path) -> str:
+    """The per-claim tables (markdown) of a gaze sweep and a pointing sweep of the same seeds."""
+    from studies.results.claim_table import claim_rows, markdown, sweep_summaries
+
+    out = []
+    summaries = {}
+    for folder in (gaze_folder, pointing_folder):
+        sweep, summaries[sweep["protocol"]] = sweep_summaries(folder)
+        seeds = ", ".join(str(s) for s, _ in summaries[sweep["protocol"]])
+        out += [
+            f"{sweep['protocol']}, seeds {seeds}:",
+            "",
+            markdown(claim_rows(sweep["protocol"], summaries[sweep["protocol"]])),
+            "",
+        ]
+    out += ["gaze and pointing, seed by seed:", "", markdown(paired_rows(summaries["gaze"], summaries["pointing"]))]
+    return "\n".join(out)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -207,7 +280,6 @@ def main(argv: list[str] | None = None) -> int:
     figures: python -m studies.results.gestures --seeds 0 1 2 --out runs/gestures"""
     import argparse
     import json
-    from pathlib import Path
 
     from studies.plots.gestures import main as plots
     from studies.run.seed_runs import run_seeds
@@ -218,7 +290,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--figures", type=Path, default=Path("docs/figures"))
     parser.add_argument("--no-run", action="store_true", help="only check and plot runs already there")
+    parser.add_argument(
+        "--tables",
+        type=Path,
+        nargs=2,
+        metavar=("GAZE", "POINTING"),
+        help="print the per-claim tables of two sweeps' folders (dyad run --seeds --out), nothing else",
+    )
     args = parser.parse_args(argv)
+    if args.tables:
+        print(tables(*args.tables))
+        return 0
     runs = [(p, s, args.out / f"{p}_s{s}") for s in args.seeds for p in ("gaze", "pointing")]
     walls = {} if args.no_run else run_seeds(runs, args.jobs)
     ok = True
