@@ -68,8 +68,7 @@ def studio():
         experimenter_token=TOKEN,
         data_dir=tempfile.mkdtemp(),
         protocol_dir=PROTOCOLS,
-        viser_port_start=0,
-        session_hosts="thread",  # it sets the camera on the in-process viewer
+        viser_port_start=0,  # default session hosts: the viewer's scene and the world's config come from the host
     ) as served:
         yield served
 

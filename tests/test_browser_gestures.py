@@ -59,8 +59,7 @@ def studio():
         experimenter_token=TOKEN,
         data_dir=tempfile.mkdtemp(),
         protocol_dir=PROTOCOLS,
-        viser_port_start=0,
-        session_hosts="thread",  # it sets the camera on the in-process viewer
+        viser_port_start=0,  # the studio's default session hosts: the viewer's scene comes from the host
     ) as served:
         yield served
 

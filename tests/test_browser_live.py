@@ -28,10 +28,9 @@ pytestmark = BROWSER_MARKS
 @pytest.fixture(scope="module")
 def studio():
     """(base URL, app) of a real uvicorn serving the studio; stopped when the module ends."""
-    # session_hosts: the test sets the camera on the in-process viewer and reads its camera images
-    with serve_studio(
-        experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), viser_port_start=0, session_hosts="thread"
-    ) as served:
+    # The studio's default session hosts: the viewer's scene, the robot's camera images and the status
+    # come from the session's host (HostedSession.viewer, .last_observation, .status()).
+    with serve_studio(experimenter_token=TOKEN, data_dir=tempfile.mkdtemp(), viser_port_start=0) as served:
         yield served
 
 

@@ -82,9 +82,9 @@ def viewer():
     data = Path(tempfile.mkdtemp())
     (data / "protocols").mkdir()
     (data / "protocols" / "countdown_live.toml").write_text(PROTOCOL)
-    # session_hosts: the tests read the in-process session's input queue and countdown
+    # The studio's default session hosts: the input queue's length and the countdown come from the host's status.
     with serve_studio(experimenter_token=TOKEN, data_dir=data, protocol_dir=data / "protocols", viser_port_start=0,
-                      telemetry_hidden_fraction=0.1, session_hosts="thread") as (base, app):  # fmt: skip
+                      telemetry_hidden_fraction=0.1) as (base, app):  # fmt: skip
         created, live = create_session(base, app, {"protocol": "countdown_live", "start": True, "paced": True}, EXP)
         with launch_browser() as browser:
             page = browser.new_page(viewport=VIEWPORT)

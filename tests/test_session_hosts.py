@@ -14,6 +14,7 @@ from study_path_helpers import EXP, join_and_consent, play_round, studio, study_
 
 from server.hosts.messages import Control, HostSpec
 from server.live.registry import SessionRegistry
+from server.viewer.scene_viewer import CAMERAS
 from studies.recording.reader import SessionReader
 
 STUDY = "study_path"
@@ -42,6 +43,11 @@ def test_sessions_created_through_the_app_run_in_their_own_processes(tmp_path):
         inputs, person = f"/api/sessions/{a}/inputs", {"Authorization": f"Bearer {token}"}
         assert client.post(inputs, json={"kind": "show_card", "colour": "white"}, headers=person).status_code == 202
         wait_for(lambda: _status(client, a)["card_shown"], 5.0, "the card, shown in the host's world")
+        live = client.app.state.registry.get(a).live  # what a test reads of a LiveSession, from the host
+        assert live.viewer.scene.camera == CAMERAS["katana"] and live.viewer.client_count == 0
+        assert live.world.config.control_dt == CONTROL_DT and live.world.robot == "katana" and len(live.inputs) == 0
+        seen = wait_for(lambda: (o := live.last_observation) is not None and o.images and o, 5.0, "an observation")
+        assert seen.images["pickup_camera"].ndim == 3 and (seen.images["pickup_camera"].min(axis=2) > 200).mean() > 0.3
         grab = {"kind": "grab", "body": "katana_link5", "point": [3.0, 0.0, 0.5], "target": [3.0, 0.0, 0.5]}
         r = client.post(inputs, json=grab, headers=person)  # refused in the app, by the host's rules and poses
         assert r.status_code == 422 and "katana_link5" in r.text, r.text

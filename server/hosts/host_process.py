@@ -21,7 +21,18 @@ import time
 from typing import Any
 
 from server.errors import SessionStateError
-from server.hosts.messages import Closed, Control, HostSpec, Note, Opened, OpenFailed, Snapshot, Submit
+from server.hosts.messages import (
+    Closed,
+    Control,
+    HostSpec,
+    Note,
+    Observe,
+    Observed,
+    Opened,
+    OpenFailed,
+    Snapshot,
+    Submit,
+)
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +77,8 @@ def host_main(spec: HostSpec, conn) -> None:
     conn.send(
         Opened(
             os.getpid(), spec.viewer_host, live.viewer_port, getattr(live, "viewer_key", spec.viewer_key),
-            live.robot, live.rules, getattr(live, "record", None),
+            live.robot, live.rules, getattr(live, "record", None), getattr(live.viewer, "scene", None),
+            getattr(live.world, "config", None),
         )
     )  # fmt: skip
     loop = _HostLoop(live, spec, conn, terminated)
@@ -110,6 +122,11 @@ class _HostLoop:
                     live.submit(message.event)
                 elif isinstance(message, Note):
                     getattr(live, "note_telemetry", lambda report: None)(message.report)
+                elif isinstance(message, Observe):
+                    try:
+                        conn.send(Observed(message.seq, live.last_observation))
+                    except (OSError, EOFError):
+                        return
                 if time.monotonic() < due:  # a flood of inputs still lets the snapshots out
                     continue
             try:

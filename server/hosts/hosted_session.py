@@ -10,7 +10,9 @@ control is checked here against the state as last known and applied locally at o
 for is shown until a snapshot that has seen it arrives), so the API's answers are as immediate as
 in-process. When the host's connection ends without its `Closed` (killed, crashed, its Ray actor or
 node lost), the watcher marks the session `failed` at once and then calls `on_death`, which salvages
-the session's recording (`server.hosts.host_recovery`).
+the session's recording (`server.hosts.host_recovery`). For tests and monitors, `viewer.scene` and
+`world.config` come with the host's `Opened` (`server.hosts.remote_views`), and `last_observation` is
+asked of the host (`Observe`), waiting up to OBSERVE_TIMEOUT for its answer.
 """
 
 from __future__ import annotations
@@ -23,12 +25,26 @@ from collections.abc import Callable
 from typing import Any
 
 from server.errors import SessionStartError, SessionStateError
-from server.hosts.messages import Closed, Control, HostSpec, Note, Opened, OpenFailed, Snapshot, Submit
+from server.hosts.messages import (
+    Closed,
+    Control,
+    HostSpec,
+    Note,
+    Observe,
+    Observed,
+    Opened,
+    OpenFailed,
+    Snapshot,
+    Submit,
+)
 from server.hosts.process_transport import ProcessTransport
+from server.hosts.remote_views import RemoteInputs, RemoteViewer, RemoteWorld
 from server.live.session import PUBLISHED_POSE_SLACK
 from sim.inputs import HumanInput
 
 log = logging.getLogger(__name__)
+
+OBSERVE_TIMEOUT = 10.0  # [s] for the host's answer to `last_observation`
 
 TRANSITIONS = {  # control -> (the states it is allowed from, the state it leads to), as LiveSession's
     "start": ({"ready", "paused", "running"}, "running"),
@@ -55,6 +71,11 @@ class HostedSession:
         self.robot = ""
         self.rules = None
         self.record = None  # a study session's SessionRecord, its status following the snapshots
+        self.viewer: RemoteViewer | None = None  # the host's viewer's scene (tests, monitors)
+        self.world: RemoteWorld | None = None  # the host's world's configuration (tests, monitors)
+        self.inputs = RemoteInputs(
+            lambda: int((self._status.get("inputs") or {}).get("queued", 0)) + self._unsent_inputs
+        )
         self.error: str | None = None
         self._state = "opening"
         self._status: dict[str, Any] = {}
@@ -67,6 +88,9 @@ class HostedSession:
         self._unsent_inputs = 0
         self._closed = threading.Event()  # the pipe ended (Closed or EOF)
         self._conn = None
+        self._observes = 0  # Observe messages sent (numbered apart from the controls)
+        self._observed: dict[int, Any] = {}  # Observe seq -> the host's answer
+        self._observed_cv = threading.Condition(self._lock)
         self.last_snapshot_at = 0.0  # [s] time.monotonic() of the latest snapshot
 
     # -- the host -------------------------------------------------------------------------------------
@@ -97,6 +121,10 @@ class HostedSession:
         self.pid = first.pid  # the process that runs it (a Ray actor's worker, on its node)
         self._viewer_port, self.viewer_host, self.viewer_key = first.viewer_port, first.viewer_host, first.viewer_key
         self.robot, self.rules, self.record = first.robot, first.rules, first.record
+        if first.scene is not None:
+            self.viewer = RemoteViewer(first.scene, lambda: int(self._status.get("viewer_clients", 0)))
+        if first.world_config is not None:
+            self.world = RemoteWorld(first.world_config, first.robot)
         self._state = "ready"
         try:
             snap = ours.recv() if ours.poll(timeout) else None  # the host pushes its first at once
@@ -121,6 +149,10 @@ class HostedSession:
                 break
             if isinstance(message, Snapshot):
                 self._take(message)
+            elif isinstance(message, Observed):
+                with self._observed_cv:
+                    self._observed[message.seq] = message.observation
+                    self._observed_cv.notify_all()
             elif isinstance(message, Closed):
                 closed = True
                 break
@@ -129,7 +161,7 @@ class HostedSession:
                 final = self._status.get("state")
                 if self._state not in ("stopped", "failed"):
                     self._state = final if final in ("stopped", "failed") else "stopped"
-            self._closed.set()
+            self._end()
             self.transport.join(2.0)  # the host has ended: a Ray actor gives its CPU back
             return
         self.transport.join(0.5)  # the pipe ends as the process does: its exit code is there at once
@@ -138,13 +170,19 @@ class HostedSession:
             if self._state not in ("stopped", "failed"):
                 self._state = "failed"
                 self.error = self.transport.death()
-        self._closed.set()
+        self._end()
         log.error("session %s: %s", self.name, self.error)
         if self._on_death is not None:
             try:
                 self._on_death(self)
             except Exception:  # the salvage must not kill the watcher silently
                 log.exception("session %s: recovering after its host died failed", self.name)
+
+    def _end(self) -> None:
+        """The host's connection ended: nothing more comes (a `last_observation` waiting is told)."""
+        with self._observed_cv:
+            self._closed.set()
+            self._observed_cv.notify_all()
 
     def _take(self, snap: Snapshot) -> None:
         with self._lock:
@@ -248,6 +286,23 @@ class HostedSession:
 
     def note_telemetry(self, report: dict[str, Any]) -> None:
         self._outbox.put(Note(0, dict(report)))
+
+    @property
+    def last_observation(self):
+        """The robot's senses after the host's latest step (images included), asked of the host: for tests
+        and monitors (it waits for the answer). None before the first step or once the host has ended."""
+        with self._observed_cv:
+            if self._closed.is_set():
+                return None
+            self._observes += 1
+            seq = self._observes
+            self._outbox.put(Observe(seq))
+            self._observed_cv.wait_for(lambda: seq in self._observed or self._closed.is_set(), OBSERVE_TIMEOUT)
+            if self._closed.is_set() and seq not in self._observed:
+                return None
+            if seq not in self._observed:
+                raise SessionStateError(f"session {self.name}: its host did not answer within {OBSERVE_TIMEOUT} s")
+            return self._observed.pop(seq)
 
     # -- what the app reads ---------------------------------------------------------------------------
     @property

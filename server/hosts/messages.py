@@ -3,9 +3,10 @@
 A host is built from a `HostSpec` (picklable: names, numbers, a compiled `StudyPlan`, paths and a
 database URL, nothing that holds a thread, port or file). In: controls, inputs and notes, each numbered
 (`seq`). Out: `Opened` (or `OpenFailed`) once, then a `Snapshot` pushed several times a second and at
-once after each control, and `Closed` when the host ends. Nothing waits for an answer: the app reads the
-latest snapshot. The spec names where the host's viewer is reached (`Opened.viewer_host`), not assumed to
-be the app's machine, so a host may run elsewhere (issue 17).
+once after each control, and `Closed` when the host ends. Nothing of the app's waits for an answer: it
+reads the latest snapshot; only a test's or monitor's `Observe` is answered (`Observed`, the robot's
+senses with their images, too large to push). The spec names where the host's viewer is reached
+(`Opened.viewer_host`), not assumed to be the app's machine, so a host may run elsewhere (issue 17).
 """
 
 from __future__ import annotations
@@ -67,6 +68,13 @@ class Submit:
 
 
 @dataclass(frozen=True)
+class Observe:
+    """Ask for the robot's latest observation (images included): for tests and monitors."""
+
+    seq: int
+
+
+@dataclass(frozen=True)
 class Note:
     """A telemetry report of the participant's page, for the host's recording."""
 
@@ -84,6 +92,8 @@ class Opened:
     robot: str
     rules: InputRules
     record: SessionRecord | None  # a study session's rows and files
+    scene: Any = None  # the viewer's SceneDescription (what it draws, its initial camera)
+    world_config: Any = None  # the world's WorldConfig
 
 
 @dataclass(frozen=True)
@@ -98,6 +108,12 @@ class Snapshot:
     status: dict[str, Any]  # LiveSession.status()
     body_positions: dict[str, list[float]] = field(default_factory=dict)
     control_error: str | None = None  # the last control the session refused (SessionStateError)
+
+
+@dataclass(frozen=True)
+class Observed:
+    seq: int  # the Observe answered
+    observation: Any  # sim.observation.Observation, or None before the first step
 
 
 @dataclass(frozen=True)

@@ -286,7 +286,7 @@ class SessionRegistry:
 
     @property
     def live_count(self) -> int:
-        return sum(e.live.stepping for e in self._entries.values())
+        return sum(e.live.stepping for e in list(self._entries.values()))  # a copy: other threads add and remove
 
     def close_all(self) -> None:
         """Stop every session, side by side (each host closes its own recording)."""

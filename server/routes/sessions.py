@@ -62,8 +62,10 @@ def _link(request: Request, entry: SessionEntry, token: str) -> dict[str, str]:
 
 
 @router.get("/health", response_model=Health, tags=["meta"])
-def health(sessions: Registry) -> Health:
-    return Health(status="ok", version=API_VERSION, live_sessions=sessions.live_count)
+async def health(request: Request) -> Health:
+    # On the event loop, without the thread pool a sync route and dependency would take: it reads two
+    # attributes, and its answer time is then the loop's own (what a monitor polling it wants to know).
+    return Health(status="ok", version=API_VERSION, live_sessions=request.app.state.registry.live_count)
 
 
 @router.get("/scenarios", tags=["sessions"])

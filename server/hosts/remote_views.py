@@ -1,0 +1,39 @@
+"""What the app knows of a session host's viewer, world and input queue: the parts a test or monitor reads
+of an in-process `LiveSession` (`live.viewer.scene`, `live.world.config`, `len(live.inputs)`), the first
+two sent once in the host's `Opened`.
+
+They hold no thread, port or simulation: the host owns those. `client_count` and the queue's length
+follow the host's snapshots.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class RemoteViewer:
+    scene: Any  # server.viewer.scene_viewer.SceneDescription: what the viewer draws, its initial camera
+    _clients: Callable[[], int]
+
+    @property
+    def client_count(self) -> int:
+        """The viewer's clients, as the latest snapshot counted them."""
+        return self._clients()
+
+
+@dataclass(frozen=True)
+class RemoteWorld:
+    config: Any  # sim.world.WorldConfig
+    robot: str
+
+
+@dataclass(frozen=True)
+class RemoteInputs:
+    _length: Callable[[], int]
+
+    def __len__(self) -> int:
+        """Inputs not yet applied: queued in the host, as its latest snapshot counted, and not yet sent to it."""
+        return self._length()
