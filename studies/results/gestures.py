@@ -195,7 +195,6 @@ def gaze_claims(gaze: dict[str, Any]) -> dict[str, bool]:
     return {
         GAZE_POLICY: alternates(gaze.get("greedy_policy") or [], GAZE),
         GAZE_ABOVE: (gaze.get("test_success_rate") or 0) > BASELINE and ci[0] > BASELINE,
-        BOUNDARY.format("gaze"): boundary_beyond_reach(gaze),
     }
 
 
@@ -205,7 +204,6 @@ def pointing_claims(pointing: dict[str, Any]) -> dict[str, bool]:
     return {
         POINTING_POLICY: steps is not None and steps <= 30,
         SKELETON: pointing.get("reused_skeleton_success_rate") is not None,
-        BOUNDARY.format("pointing"): boundary_beyond_reach(pointing),
     }
 
 
@@ -243,6 +241,17 @@ def why(claim: str, summary: dict[str, Any]) -> str:
     return ""
 
 
+def boundary_row(protocol: str, summaries: list[tuple[int, dict | None]]) -> tuple[str, int, int, str]:
+    """`check`'s boundary claim for one protocol's sweep (each summary alone), as claim_table's row."""
+    name, fails = BOUNDARY.format(protocol), []
+    for seed, summary in summaries:
+        if summary is None:
+            fails.append(f"{seed} (no summary: the run failed)")
+        elif not boundary_beyond_reach(summary):
+            fails.append(f"{seed} ({why(name, summary)})")
+    return name, len(summaries) - len(fails), len(summaries), "; ".join(fails) or "none"
+
+
 def paired_rows(gaze: list[tuple[int, dict | None]], pointing: list[tuple[int, dict | None]]) -> list[tuple]:
     """The claim two sweeps decide together (on the seeds both ran), as claim_table's rows."""
     g, p = dict(gaze), dict(pointing)
@@ -257,20 +266,17 @@ def paired_rows(gaze: list[tuple[int, dict | None]], pointing: list[tuple[int, d
 
 
 def tables(gaze_folder: Path, pointing_folder: Path) -> str:
-    """The per-claim tables (markdown) of a gaze sweep and a pointing sweep of the same seeds."""
+    """The per-claim tables (markdown) of a gaze sweep and a pointing sweep of the same seeds: each
+    protocol's claims (its sweep-counted ones and its boundary), then the claim they decide together."""
     from studies.results.claim_table import claim_rows, markdown, sweep_summaries
 
-    out = []
-    summaries = {}
+    out, summaries = [], {}
     for folder in (gaze_folder, pointing_folder):
-        sweep, summaries[sweep["protocol"]] = sweep_summaries(folder)
-        seeds = ", ".join(str(s) for s, _ in summaries[sweep["protocol"]])
-        out += [
-            f"{sweep['protocol']}, seeds {seeds}:",
-            "",
-            markdown(claim_rows(sweep["protocol"], summaries[sweep["protocol"]])),
-            "",
-        ]
+        sweep, runs = sweep_summaries(folder)
+        protocol = sweep["protocol"]
+        summaries[protocol] = runs
+        rows = [*claim_rows(protocol, runs), boundary_row(protocol, runs)]
+        out += [f"{protocol}, seeds {', '.join(str(s) for s, _ in runs)}:", "", markdown(rows), ""]
     out += ["gaze and pointing, seed by seed:", "", markdown(paired_rows(summaries["gaze"], summaries["pointing"]))]
     return "\n".join(out)
 
