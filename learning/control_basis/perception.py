@@ -292,7 +292,7 @@ class Perception:
         head = np.asarray(frame.joint_pos["head"], float)
         joints = {g: np.asarray(q, float).copy() for g, q in frame.joint_pos.items()}
         self._joint_log.append((float(frame.time), joints))
-        if frame.images and frame.image_time != self._last_image_time:
+        if frame.image_time != self._last_image_time and frame.images:  # images read only when new
             # Images may be older than the joint readings (10 Hz against 100 Hz): use the joints of their time.
             t = frame.time if frame.image_time is None else frame.image_time
             self._image_joints = min(self._joint_log, key=lambda tj: abs(tj[0] - t))[1]

@@ -149,6 +149,22 @@ CHECKS = {
 }
 
 
+def why(claim: str, summary: dict[str, Any]) -> str:
+    """The values behind a failed claim, in words (studies.results.claim_table's hook)."""
+    if claim.startswith("stage1"):
+        policy = " → ".join(summary["stage1_greedy_policy"] or []) or "none"
+        return f"greedy policy {policy}, held from trial {summary['stage1_episodes_to_policy']}"
+    x = summary["stage2_boundary_x_m"]
+    if claim.startswith("|stage2_boundary"):
+        return "p5 never found" if x is None else f"p5 at x = {x:.3f} m (reach {summary['reach_limit_m']:.3f} m)"
+    after = summary["stage2_mean_reward_after_p5"]
+    p5 = "" if x is not None else ", p5 never found"
+    if claim.startswith("stage2"):
+        return f"before p5 {summary['stage2_mean_reward_before_p5']:.2f}, after {after:.2f}{p5}"
+    helped = f"helped {summary.get('stage3_helped')} (grasped {summary.get('stage3_helped_and_grasped')})"
+    return f"stage 3 {summary['stage3_mean_reward']:.2f}, stage 2 after p5 {after:.2f}, {helped}{p5}"
+
+
 def check(summary: dict[str, Any]) -> dict[str, bool]:
     """001's claims, each true or false for one run's summary."""
     return {name: bool(test(summary)) for name, test in CHECKS.items()}
