@@ -122,6 +122,10 @@ class World(WorldAccessors):
         self.rig = CameraRig(self.model, scene.cameras, c.image_width, c.image_height)
         self._card_cam = self.model.camera(spec.reward_camera).id
         self._geometry = scene_geometry(self.model, self.index)
+        # each load cell's force then torque in one gather a step: sensordata[index] is (cells x 6)
+        tips = self.index.fingertip_sensors
+        self._tip_names = tuple(tips)
+        self._tip_index = np.array([a + k for f, t in tips.values() for a in (f, t) for k in range(3)], int)
 
     def close(self) -> None:
         rig = getattr(self, "rig", None)
@@ -257,9 +261,7 @@ class World(WorldAccessors):
             time=float(d.time),
             joint_pos={g.name: d.qpos[g.qpos] for g in idx.groups.values()},
             joint_vel={g.name: d.qvel[g.qvel] for g in idx.groups.values()},
-            fingertip_force={
-                n: np.concatenate((sd[f : f + 3], sd[t : t + 3])) for n, (f, t) in idx.fingertip_sensors.items()
-            },
+            fingertip_force=dict(zip(self._tip_names, sd[self._tip_index].reshape(-1, 6), strict=True)),
             ir_range=ir,
             ir_reflectance={n: (0 if r < 0 else round(255 * (1.0 - r / IR_RANGE))) for n, r in ir.items()},
             finger_force={n: float(sd[adr]) for n, adr in idx.touch_sensors.items()},
@@ -340,4 +342,3 @@ def _satisfy_joint_couplings(m: mujoco.MjModel, d: mujoco.MjData) -> None:
             c = m.eq_data[e]
             driver = d.qpos[m.jnt_qposadr[m.eq_obj2id[e]]]
             d.qpos[m.jnt_qposadr[m.eq_obj1id[e]]] = c[0] + c[1] * driver + c[2] * driver**2
-
