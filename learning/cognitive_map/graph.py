@@ -76,6 +76,7 @@ class ProprioceptionEncoder:
     ):
         self.lo = np.array([r[0] for r in arm_ranges], dtype=float)
         self.hi = np.array([r[1] for r in arm_ranges], dtype=float)
+        self._span = self.hi - self.lo
         self.gripper_closed_below = float(gripper_closed_below)
         self.grip_force_threshold = float(grip_force_threshold)
         self.n_inputs = len(self.lo) + 3
@@ -84,7 +85,7 @@ class ProprioceptionEncoder:
         arm = np.asarray(arm, dtype=float)
         if arm.shape != self.lo.shape:
             raise CognitiveMapError(f"expected {len(self.lo)} joint angles, got shape {arm.shape}")
-        joints = np.clip((arm - self.lo) / (self.hi - self.lo), 0.0, 1.0)
+        joints = np.minimum(np.maximum((arm - self.lo) / self._span, 0.0), 1.0)  # np.clip's values, without its cost
         closed = gripper < self.gripper_closed_below
         # grip: closed on something. An open finger brushed by the can falling out is not a grip, and a
         # state recruited on that brush could never be reached again by moving the arm.
@@ -145,6 +146,7 @@ class CognitiveMap:
         self.winner_: int | None = None
         self.current_transition_: int | None = None  # x_trans: the transition just performed
         self._index: dict[tuple[int, int], int] = {}
+        self._outgoing: dict[int, list[int]] = {}  # state -> its transitions, in the order learned
         self._potentials: np.ndarray | None = None  # cache, cleared by anything that changes it
 
     # -- states (eq. 1, 2) -----------------------------------------------------------------------------
@@ -155,7 +157,7 @@ class CognitiveMap:
     def activity(self, e: np.ndarray) -> np.ndarray:
         """Eq. 1 for every recruited state."""
         e = self._check_input(e)
-        return 1.0 - np.abs(self.prototypes_ - e).mean(axis=1)
+        return 1.0 - np.abs(self.prototypes_ - e).sum(axis=1) / self.n_inputs  # .mean's values, without its cost
 
     def observe(self, e: np.ndarray, learn: bool = True, landmark: bool = False) -> MapStep:
         """Categorise e: the winner, recruitment beyond vigilance, a transition on a change of winner.
@@ -167,7 +169,7 @@ class CognitiveMap:
         recruited = False
         winner = int(np.argmax(self.activity(e))) if self.n_states else None
         vigilance = self.vigilance / 10 if landmark else self.vigilance
-        if learn and (winner is None or np.max(np.abs(self.prototypes_[winner] - e)) > vigilance):
+        if learn and (winner is None or np.abs(self.prototypes_[winner] - e).max() > vigilance):
             self.prototypes_ = np.vstack([self.prototypes_, e])
             winner, recruited = self.n_states - 1, True
         if winner is None:  # nothing recruited and not learning
@@ -189,6 +191,7 @@ class CognitiveMap:
     def _add_transition(self, source: int, target: int) -> int:
         self.transitions_.append((source, target))
         self._index[(source, target)] = len(self.transitions_) - 1
+        self._outgoing.setdefault(source, []).append(len(self.transitions_) - 1)
         for g in self.goals:
             self.goal_weights_[g] = np.append(self.goal_weights_[g], 0.0)
         self._potentials = None
@@ -206,7 +209,7 @@ class CognitiveMap:
         return self._index[key]
 
     def transitions_from(self, state: int) -> list[int]:
-        return [t for t, (s, _) in enumerate(self.transitions_) if s == state]
+        return list(self._outgoing.get(state, ()))
 
     # -- drives and goal learning (eq. 3) --------------------------------------------------------------
     def see_colour(self, category: str | None) -> bool:
@@ -338,6 +341,9 @@ class CognitiveMap:
         self.prototypes_ = np.array(state["prototypes"], dtype=float).reshape(-1, self.n_inputs)
         self.transitions_ = [(int(s), int(t)) for s, t in state["transitions"]]
         self._index = {t: i for i, t in enumerate(self.transitions_)}
+        self._outgoing = {}
+        for i, (source, _) in enumerate(self.transitions_):
+            self._outgoing.setdefault(source, []).append(i)
         self.goal_weights_ = {g: np.array(state["goal_weights"][g], dtype=float) for g in self.goals}
         self.drives_ = {g: float(state["drives"][g]) for g in self.goals}
         self.winner_, self.current_transition_ = state["winner"], state["current_transition"]

@@ -166,7 +166,7 @@ class CognitiveMapLearner:
         if selected is not None:
             source, dest = (self.map_.prototypes_[s] for s in self.map_.transitions_[selected])
             target = self.encoder.arm_configuration(dest)
-            at_target = float(np.max(np.abs(e[:5] - dest[:5]))) <= self.config["release_tolerance"]
+            at_target = float(np.abs(e[:5] - dest[:5]).max()) <= self.config["release_tolerance"]
             opens = (source[E.GRIP] > 0.5 > dest[E.GRIP]) or (source[E.GRIPPER_CLOSED] > 0.5 > dest[E.GRIPPER_CLOSED])
             release = bool(opens and at_target and self._arm_still(frame))
         out = self.motor.step(frame, target, release, dt)
@@ -178,7 +178,7 @@ class CognitiveMapLearner:
 
     def _arm_still(self, frame: SensorFrame) -> bool:
         velocity = frame.joint_vel.get("arm") if frame.joint_vel else None
-        return velocity is None or float(np.max(np.abs(velocity))) <= self.config["release_speed"]
+        return velocity is None or float(np.abs(velocity).max()) <= self.config["release_speed"]
 
     def _see(self, frame: SensorFrame, events: list[dict[str, Any]]) -> None:
         image = frame.images.get(self.config["camera"]) if frame.images else None

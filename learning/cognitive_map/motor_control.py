@@ -87,7 +87,7 @@ class MotorControl:
 
     def at_rest(self, arm: np.ndarray, tolerance: float | None = None) -> bool:
         tolerance = self.rest_tolerance if tolerance is None else tolerance
-        return bool(np.max(np.abs(np.asarray(arm, dtype=float) - self.rest_pose)) <= tolerance)
+        return bool(np.abs(np.asarray(arm, dtype=float) - self.rest_pose).max() <= tolerance)
 
     def _ir_near(self, frame: Any) -> bool:
         r = float(frame.ir_range.get("centre", -1.0))
@@ -120,7 +120,8 @@ class MotorControl:
             self.arm_command_ = arm.copy()
         else:
             step = self.max_speed * dt
-            self.arm_command_ = self.arm_command_ + np.clip(self.memory_ - self.arm_command_, -step, step)
+            error = self.memory_ - self.arm_command_
+            self.arm_command_ = self.arm_command_ + np.minimum(np.maximum(error, -step), step)  # np.clip's values
         events += self._gripper(frame, release and mode == "target", dt)
         return MotorOutput(self.command(), mode, self.stress_, tuple(events))
 
