@@ -265,6 +265,23 @@ def paired_rows(gaze: list[tuple[int, dict | None]], pointing: list[tuple[int, d
     return [(POINTING_ABOVE, len(seeds) - len(fails), len(seeds), "; ".join(fails) or "none")]
 
 
+def within_reach_touches(summaries: list[tuple[int, dict | None]]) -> tuple[int, int, int, int]:
+    """Of the arm-length REACHGRABs (each trial's arms, re-parameterised) at objects seen within the world's
+    reach limit: (touched, trials); and beyond it: (touched, trials), over the sweep's seeds."""
+    counts = [0, 0, 0, 0]
+    for _, summary in summaries:
+        if summary is None:
+            continue
+        reach = summary.get("reach_limit_m") or 0.0
+        for trial in summary.get("arm_length_trials") or []:
+            if trial.get("x") is None:
+                continue
+            k = 0 if trial["x"] < reach else 2
+            counts[k] += bool(trial.get("touched"))
+            counts[k + 1] += 1
+    return tuple(counts)
+
+
 def tables(gaze_folder: Path, pointing_folder: Path) -> str:
     """The per-claim tables (markdown) of a gaze sweep and a pointing sweep of the same seeds: each
     protocol's claims (its sweep-counted ones and its boundary), then the claim they decide together."""
@@ -277,6 +294,8 @@ def tables(gaze_folder: Path, pointing_folder: Path) -> str:
         summaries[protocol] = runs
         rows = [*claim_rows(protocol, runs), boundary_row(protocol, runs)]
         out += [f"{protocol}, seeds {', '.join(str(s) for s, _ in runs)}:", "", markdown(rows), ""]
+        t_in, n_in, t_out, n_out = within_reach_touches(runs)
+        out += [f"Arm-length trials at objects within reach: touched {t_in} of {n_in}; beyond: {t_out} of {n_out}.", ""]
     out += ["gaze and pointing, seed by seed:", "", markdown(paired_rows(summaries["gaze"], summaries["pointing"]))]
     return "\n".join(out)
 
