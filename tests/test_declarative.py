@@ -26,8 +26,11 @@ PHASES = {
     "stage3_train": 30,
     "stage3_test": 10,
 }
-SHORT = {"stage1_train": 14, "stage1_test": 2, "stage2_train": 16, "stage2_test": 6, "stage3_explore": 14,
-         "stage3_train": 10, "stage3_test": 6}  # fmt: skip
+# Whole blocks of four where the placement is blocked (a cut mid-block is no longer half beyond reach), and
+# stage 2's learning with p5 long enough to reach the refined states' values (16 trials left seed 1 grasping
+# at balls beyond reach in the test).
+SHORT = {"stage1_train": 14, "stage1_test": 2, "stage2_train": 24, "stage2_test": 4, "stage3_explore": 12,
+         "stage3_train": 8, "stage3_test": 4}  # fmt: skip
 SEEDS = (1, 2, 3, 4)
 
 
@@ -150,7 +153,7 @@ def _check(summary: dict, max_episodes: int = 15) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(1800)  # a hang guard only: ~7 min of one core quiet (79 episodes, perception-bound), twice
+@pytest.mark.timeout(1800)  # a hang guard only: ~2 min of one core quiet (79 episodes), 12 min on a crowded machine
 def test_the_study_runs_headless_and_finds_001s_key_results(tmp_path):  # that beside two busy loops
     """A shortened declarative study (fewer trials per phase, same stages), one seed, end to end."""
     from studies.run.runner import run_protocol

@@ -149,6 +149,24 @@ CHECKS = {
 }
 
 
+def reach_touches(summary: dict[str, Any]) -> tuple[int, int]:
+    """(trials that found a ball within reach, reached and grasped, those whose fingertips touched it):
+    the reach controller's hit rate. Within reach: where the ball lay at the start, short of the measured
+    reach limit, and not carried by the person. Touched: the trial's task return holds the touch's +1
+    (task_reward = touch − 0.2 per action taken)."""
+    attempts = touched = 0
+    for ep in summary["episodes"]:
+        acts, ball = ep["actions"] or [], ep["ball_at_start"]
+        if ball is None or ep["helped"] or ball[0] > summary["reach_limit_m"] or "reach" not in acts:
+            continue
+        first = acts.index("reach")
+        if "search_track" not in acts[:first] or "grasp" not in acts[first:]:
+            continue  # reached before the ball was seen, or then stopped: no attempt at the ball
+        attempts += 1
+        touched += (ep["task_reward"] or 0.0) + 0.2 * sum(a != "stop" for a in acts) > 0.5
+    return attempts, touched
+
+
 def why(claim: str, summary: dict[str, Any]) -> str:
     """The values behind a failed claim, in words (studies.results.claim_table's hook)."""
     if claim.startswith("stage1"):
