@@ -45,6 +45,7 @@ from sim.inputs import HumanInput
 log = logging.getLogger(__name__)
 
 OBSERVE_TIMEOUT = 10.0  # [s] for the host's answer to `last_observation`
+SNAPSHOT_EXTRAPOLATION_S = 0.5  # [s] a snapshot's age counted down at most in `seconds_left`
 
 TRANSITIONS = {  # control -> (the states it is allowed from, the state it leads to), as LiveSession's
     "start": ({"ready", "paused", "running"}, "running"),
@@ -334,7 +335,14 @@ class HostedSession:
         return list((self._status.get("study") or {}).get("results", []))
 
     def seconds_left(self) -> float | None:
-        return (self._status.get("study") or {}).get("round_seconds_left")
+        """The running round's seconds left, as the latest snapshot had them, less the time since it was
+        taken (the session runs at real time; at most SNAPSHOT_EXTRAPOLATION_S, a stalled host is not
+        counted down further): as current as in-process, not up to a snapshot period late."""
+        left = (self._status.get("study") or {}).get("round_seconds_left")
+        if left is None or self._state != "running" or not self.last_snapshot_at:
+            return left
+        age = min(time.monotonic() - self.last_snapshot_at, SNAPSHOT_EXTRAPOLATION_S)
+        return max(0.0, left - age)
 
     def body_positions(self) -> dict[str, list[float]]:
         return {name: list(pos) for name, pos in self._bodies.items()}
