@@ -1,6 +1,7 @@
 """The CPU one live study session costs, the figure the default `max_live_sessions` is computed from.
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_session_cost.py [--seconds S] [--counts 1,4]
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_session_cost.py --profile [--seconds S]
 
 The studio runs as under `dyad serve` in a child process (`bench_latency`'s, so with the studio's default
 session hosts). For each count, that many `pick_and_place` study sessions (cognitive-map learner,
@@ -9,6 +10,9 @@ frame; after a 2 s warm-up, the CPU time of the studio's whole process tree (the
 hosts, user + system, from /proc) per wall second over S seconds. The cost of a session is the slope
 between the smallest and largest count (what one more session adds, the app's own share apart), in
 cores; `server.settings.default_max_live_sessions` gives floor(cores × CPU_HEADROOM / cost).
+
+`--profile`: one such session, its host's CPU by piece of the control step and by thread over S seconds
+(`benchmarks/host_profile/sitecustomize.py`, on the studio's PYTHONPATH, wraps the pieces in the host).
 """
 
 from __future__ import annotations
@@ -83,17 +87,63 @@ async def row(studio, n: int, seconds: float) -> dict:
     return {"sessions": n, "cores": cpu / wall, "real_time": steps * 0.01 / (n * wall), "late_steps": late}
 
 
+async def profile(studio, seconds: float, out: Path) -> None:
+    import json
+
+    from websockets.asyncio.client import connect
+
+    s = studio.create("pick_and_place")
+    url = studio.ws(f"/s/{s['id']}/ws?token={s['participant_token']}")
+    async with connect(url, subprotocols=[bench_live.SUBPROTOCOL], max_size=None) as ws:
+        await ws.send(bench_live.camera_message())
+        reader = asyncio.create_task(_drain(ws))
+        await asyncio.sleep(3.0)  # warm-up, and a first report written
+        path = out / f"{studio.status(s['id'])['host']['pid']}.json"
+        a, st0 = json.loads(path.read_text()), studio.status(s["id"])
+        await asyncio.sleep(seconds)
+        b, st1 = json.loads(path.read_text()), studio.status(s["id"])
+        await ws.close()
+        reader.cancel()
+    studio.stop(s["id"])
+    wall = b["t"] - a["t"]
+    print(f"\none pick_and_place host, {wall:.1f} s, load average {os.getloadavg()[0]:.1f}")
+    steps = st1["steps"] - st0["steps"]
+    print(f"host CPU {(b['cpu'] - a['cpu']) / wall:.3f} cores; {steps} steps; frames {st1['frames']}\n")
+    print("| piece | calls/s | CPU [ms/s] | CPU a call [us] |\n|---|---|---|---|")
+    for label, (n, cpu) in b["pieces"].items():
+        n0, cpu0 = a["pieces"].get(label, (0, 0.0))
+        calls, used = (n - n0) / wall, (cpu - cpu0) / wall
+        print(f"| {label} | {calls:.1f} | {1e3 * used:.1f} | {1e6 * used / max(calls, 1e-9):.0f} |")
+    print("\n| thread | CPU [cores] |\n|---|---|")
+    for name, cpu in b["threads"].items():
+        print(f"| {name} | {(cpu - a['threads'].get(name, 0.0)) / wall:.3f} |")
+
+
+async def _drain(ws) -> None:
+    async for _ in ws:
+        pass
+
+
 def main() -> int:
     from server.settings import CPU_HEADROOM, Settings, default_max_live_sessions
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=8.0, help="seconds measured per count")
     parser.add_argument("--counts", default="1,4", help="session counts, comma-separated")
+    parser.add_argument("--profile", action="store_true", help="one session's host CPU by piece and thread")
     args = parser.parse_args()
     counts = [int(c) for c in args.counts.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp)
         bench_live.write_protocols(data / "protocols")
+        if args.profile:
+            (data / "profile").mkdir()
+            here = str(Path(__file__).resolve().parent / "host_profile")
+            os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [here, os.environ.get("PYTHONPATH")]))
+            os.environ["DYAD_HOST_PROFILE"] = str(data / "profile")
+            with bench_latency.Studio(data) as studio:
+                asyncio.run(profile(studio, args.seconds, data / "profile"))
+            return 0
         with bench_latency.Studio(data) as studio:
             rows = [asyncio.run(row(studio, n, args.seconds)) for n in counts]
     print(f"\nsession hosts: {Settings().session_hosts}; cores: {len(os.sched_getaffinity(0))}\n")
