@@ -263,6 +263,7 @@ async def soak(studio: Studio, n: int, seconds: float, every: float, warmup: flo
     try:
         await sessions.add(n)
         await asyncio.sleep(warmup)
+        print(f"\nsoak: {n} {PROTOCOL} sessions, a row every {every:g} s\n\n{HEADER}")
         t_end = time.monotonic() + seconds
         while time.monotonic() < t_end:
             r = await window(studio, sessions, min(every, max(1.0, t_end - time.monotonic())))

@@ -22,7 +22,8 @@ TOKEN_FILE = "experimenter_token"
 TOKEN_BYTES = 32  # 256 bits from `secrets`
 # What one live study session costs, measured (benchmarks/bench_session_cost.py, docs/benchmarks.md
 # "Session cost": pick_and_place with its learner, cameras, recording and a relayed viewer): of a core.
-SESSION_CORE_FRACTION = 0.11
+# 0.077 under load average 14 since frames send only what moved (0.11-0.12 before).
+SESSION_CORE_FRACTION = 0.08
 CPU_HEADROOM = 0.7  # of each core, for the app, the relays and what else the machine runs
 
 
