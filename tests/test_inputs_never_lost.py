@@ -114,7 +114,7 @@ def _message(kind: str, **fields) -> bytes:
 def test_a_reload_mid_drag_lets_go_of_what_the_hand_held(tmp_path):
     """A page reloaded (or a tab closed) mid-drag sends no drag end itself: viser ends the departed client's
     drag, so the viewer lets go for it, and the reloaded page can take hold again (a guard: this held)."""
-    with studio(tmp_path, 0, session_hosts="thread") as client:  # it drives the in-process viewer's drags
+    with studio(tmp_path, 0) as client:  # the default session hosts: the drag targets come from the host
         r = client.post("/api/sessions", json={"scenario": "katana_pick_place", "start": True}, headers=EXP)
         sid, token = r.json()["id"], r.json()["participant_token"]
         live = client.app.state.registry.get(sid).live

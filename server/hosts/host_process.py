@@ -78,7 +78,7 @@ def host_main(spec: HostSpec, conn) -> None:
         Opened(
             os.getpid(), spec.viewer_host, live.viewer_port, getattr(live, "viewer_key", spec.viewer_key),
             live.robot, live.rules, getattr(live, "record", None), getattr(live.viewer, "scene", None),
-            getattr(live.world, "config", None),
+            getattr(live.world, "config", None), getattr(live.viewer, "drag_targets", None),
         )
     )  # fmt: skip
     loop = _HostLoop(live, spec, conn, terminated)

@@ -123,7 +123,8 @@ class HostedSession:
         self._viewer_port, self.viewer_host, self.viewer_key = first.viewer_port, first.viewer_host, first.viewer_key
         self.robot, self.rules, self.record = first.robot, first.rules, first.record
         if first.scene is not None:
-            self.viewer = RemoteViewer(first.scene, lambda: int(self._status.get("viewer_clients", 0)))
+            clients = lambda: int(self._status.get("viewer_clients", 0))  # noqa: E731
+            self.viewer = RemoteViewer(first.scene, clients, dict(first.drag_targets or {}))
         if first.world_config is not None:
             self.world = RemoteWorld(first.world_config, first.robot)
         self._state = "ready"

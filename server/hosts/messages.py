@@ -94,6 +94,7 @@ class Opened:
     record: SessionRecord | None  # a study session's rows and files
     scene: Any = None  # the viewer's SceneDescription (what it draws, its initial camera)
     world_config: Any = None  # the world's WorldConfig
+    drag_targets: dict[str, tuple[str, int]] | None = None  # body -> the viewer's (scene node, instance) of it
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """What the app knows of a session host's viewer, world and input queue: the parts a test or monitor reads
-of an in-process `LiveSession` (`live.viewer.scene`, `live.world.config`, `len(live.inputs)`), the first
-two sent once in the host's `Opened`.
+of an in-process `LiveSession` (`live.viewer.scene`, `.drag_targets`, `live.world.config`,
+`len(live.inputs)`), the first three sent once in the host's `Opened`.
 
 They hold no thread, port or simulation: the host owns those. `client_count` and the queue's length
 follow the host's snapshots.
@@ -9,7 +9,7 @@ follow the host's snapshots.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 
@@ -17,6 +17,7 @@ from typing import Any
 class RemoteViewer:
     scene: Any  # server.viewer.scene_viewer.SceneDescription: what the viewer draws, its initial camera
     _clients: Callable[[], int]
+    drag_targets: dict[str, tuple[str, int]] = field(default_factory=dict)  # body -> (scene node, instance)
 
     @property
     def client_count(self) -> int:
