@@ -22,6 +22,8 @@ elsewhere. Each session is a `pick_and_place` study session (cognitive-map learn
 - `--soak S`: N sessions for S seconds; every `--every` s the resident memory (VmRSS) of the app and of its
   hosts, and that interval's late frames: growth from the first sample to the last, and the late fraction
   of the first third against the last (drift).
+`--teach` (with any of them): every client also holds its red can and moves it round a 4 cm circle, 30
+drag updates a second, so the scene moves every frame (the others rest: nobody teaches them).
 Every row prints the load average beside it: the machine is shared, so compare rows of one run.
 """
 
@@ -48,6 +50,7 @@ PROTOCOL = "pick_and_place"
 LATE = 0.01  # late frames at or over this fraction: over capacity
 FLOOD = 2000  # drags a flood sends on one connection
 FLOOD_EVERY = 1.0  # [s] from one flood's start to the next
+TEACH_HZ = 30  # drag updates a second of a teaching client (`--teach`)
 
 
 def serve(port: int, data: Path) -> None:
@@ -86,11 +89,13 @@ def rss_mb(pid: int) -> float:
 
 
 class Sessions:
-    """Started sessions, each with a relayed viewer client reading every frame (in this event loop)."""
+    """Started sessions, each with a relayed viewer client reading every frame (in this event loop); with
+    `teach`, each client also holds its red can and moves it round a 4 cm circle at TEACH_HZ (a person
+    handing an object over: the scene moves every frame, an input arrives every few steps)."""
 
-    def __init__(self, studio: Studio):
+    def __init__(self, studio: Studio, teach: bool = False):
         self.studio, self.ids, self.tokens, self._sockets, self._tasks = studio, [], [], [], []
-        self.received = 0
+        self.received, self.teach = 0, teach
 
     async def add(self, n: int) -> None:
         from websockets.asyncio.client import connect
@@ -102,10 +107,13 @@ class Sessions:
             url = self.studio.ws(f"/s/{s['id']}/ws?token={s['participant_token']}")
             ws = await connect(url, subprotocols=[bench_live.SUBPROTOCOL], max_size=None)
             await ws.send(bench_live.camera_message())
+            can = await _find_can(ws) if self.teach else None
             self.ids.append(s["id"])
             self.tokens.append(s["participant_token"])
             self._sockets.append(ws)
             self._tasks.append(asyncio.create_task(self._read(ws)))
+            if can is not None:
+                self._tasks.append(asyncio.create_task(_teach(ws, *can)))
 
     async def _read(self, ws) -> None:
         async for _ in ws:
@@ -125,6 +133,38 @@ class Sessions:
         for t in self._tasks:
             t.cancel()
         await asyncio.gather(*(asyncio.to_thread(self.studio.stop, sid) for sid in self.ids))
+
+
+async def _find_can(ws):
+    """(scene node, instance, position) of the red can, from the viewer's first frames."""
+    import numpy as np
+
+    while True:
+        messages, buffers, _ = bench_live.decode_frame(await ws.recv())
+        for m in messages:
+            if m.get("type") == "BatchedMeshesMessage" and m["name"].startswith("/grabbable/"):
+                pos = bench_live.batched_positions(m, buffers)
+                d = np.linalg.norm(pos[:, :2] - bench_live.CAN_XY, axis=1)
+                if d.min() < 0.01:
+                    return m["name"], int(d.argmin()), pos[int(d.argmin())].copy()
+
+
+async def _teach(ws, node: str, index: int, can) -> None:
+    """Hold the can and move it round a circle above where it stood, until the socket closes."""
+    import numpy as np
+    from websockets.exceptions import ConnectionClosed
+
+    centre, k = can + np.array([-0.04, 0.0, 0.04]), 0
+    try:
+        await ws.send(bench_live.drag_message("start", node, index, can, can))
+        while True:
+            phase = 2 * np.pi * k / (2 * TEACH_HZ)  # once round every 2 s
+            target = centre + 0.04 * np.array([np.cos(phase), np.sin(phase), 0.0])
+            await ws.send(bench_live.drag_message("update", node, index, can, target))
+            k += 1
+            await asyncio.sleep(1.0 / TEACH_HZ)
+    except ConnectionClosed:
+        pass
 
 
 async def health_poller(base: str, stop: asyncio.Event, every: float = 0.02) -> list[float]:
@@ -213,8 +253,8 @@ def line(r: dict, label: str = "") -> str:
     )
 
 
-async def capacity(studio: Studio, n: int, seconds: float, warmup: float) -> None:
-    sessions = Sessions(studio)
+async def capacity(studio: Studio, n: int, seconds: float, warmup: float, teach: bool) -> None:
+    sessions = Sessions(studio, teach)
     try:
         await sessions.add(1)
         await asyncio.sleep(warmup)
@@ -236,9 +276,9 @@ async def capacity(studio: Studio, n: int, seconds: float, warmup: float) -> Non
     )
 
 
-async def ramp(studio: Studio, seconds: float, warmup: float, start: int, step: int, most: int) -> tuple[int, list]:
+async def ramp(studio, seconds: float, warmup: float, start: int, step: int, most: int, teach: bool) -> tuple:
     """Sessions added `step` at a time from `start`: the largest count under LATE late frames, and the rows."""
-    sessions, rows, best = Sessions(studio), [], 0
+    sessions, rows, best = Sessions(studio, teach), [], 0
     try:
         n = start
         await sessions.add(n)
@@ -257,8 +297,8 @@ async def ramp(studio: Studio, seconds: float, warmup: float, start: int, step: 
     return best, rows
 
 
-async def soak(studio: Studio, n: int, seconds: float, every: float, warmup: float) -> None:
-    sessions = Sessions(studio)
+async def soak(studio: Studio, n: int, seconds: float, every: float, warmup: float, teach: bool) -> None:
+    sessions = Sessions(studio, teach)
     samples = []
     try:
         await sessions.add(n)
@@ -296,6 +336,7 @@ def main() -> int:
     parser.add_argument("--scaling", action="store_true", help="the largest count on 1 core and on 2")
     parser.add_argument("--soak", type=float, help="run --sessions for this many seconds")
     parser.add_argument("--every", type=float, default=30.0, help="seconds between soak samples")
+    parser.add_argument("--teach", action="store_true", help="every client moves its red can (a moving scene)")
     parser.add_argument("--serve", nargs=2, metavar=("PORT", "DATA"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.serve:
@@ -310,16 +351,16 @@ def main() -> int:
             for cpus, start in (("0", 2), ("0,1", 6)):
                 print(f"\nstudio on cores {cpus} (taskset -c {cpus}), {args.seconds:g} s a row\n\n{HEADER}")
                 with Studio(data, cpus) as studio:
-                    best[cpus], _ = asyncio.run(ramp(studio, args.seconds, args.warmup, start, 2, 40))
+                    best[cpus], _ = asyncio.run(ramp(studio, args.seconds, args.warmup, start, 2, 40, args.teach))
             ratio = best["0,1"] / max(best["0"], 1)
             print(f"\nlargest under 1 % late frames (0: not the first row): 1 core {best['0']}, 2 cores {best['0,1']}")
             print(f"2 cores against 1: x{ratio:.2f}")
         else:
             with Studio(data, args.cpus) as studio:
                 if args.soak:
-                    asyncio.run(soak(studio, args.sessions, args.soak, args.every, args.warmup))
+                    asyncio.run(soak(studio, args.sessions, args.soak, args.every, args.warmup, args.teach))
                 else:
-                    asyncio.run(capacity(studio, args.sessions, args.seconds, args.warmup))
+                    asyncio.run(capacity(studio, args.sessions, args.seconds, args.warmup, args.teach))
     print(f"benchmark wall time: {time.perf_counter() - t0:.0f} s")
     return 0
 
