@@ -128,6 +128,32 @@ def test_a_participants_two_requests_at_once_open_one_session_beside_another_par
         assert len(registry.list()) == 2 and all(e.live.state == "running" for e in registry.list())
 
 
+def test_an_experimenters_sessions_of_one_protocol_opened_at_once_are_pilots_of_one_study(tmp_path):
+    """Each host writes its session's rows from its own process: three experimenter sessions of one protocol
+    asked for at once all open, as three pilots with codes of their own, in one study row."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from sqlalchemy import text
+
+    from studies.storage.database import open_database
+
+    with studio(tmp_path, 0, session_hosts="process") as client:
+        body = {"protocol": "study_groups", "start": False}
+        with ThreadPoolExecutor(3) as pool:
+            answers = list(pool.map(lambda _: client.post("/api/sessions", json=body, headers=EXP), range(3)))
+        assert [r.status_code for r in answers] == [201] * 3, [r.text for r in answers]
+        db = open_database(client.app.state.settings.database_url)
+        try:
+            with db.engine.connect() as conn:
+                assert conn.execute(text("SELECT count(*) FROM studies")).scalar() == 1
+                codes = [c for (c,) in conn.execute(text("SELECT code FROM participants WHERE role = 'pilot'"))]
+        finally:
+            db.close()
+        assert len(codes) == 3 == len(set(codes)), codes
+        for r in answers:
+            client.post(f"/api/sessions/{r.json()['id']}/stop", headers=EXP)
+
+
 APP_ALONE = """
 import sys, uvicorn
 from server.app import create_app

@@ -189,6 +189,7 @@ class SessionRegistry:
         if plan is not None:
             records = self._records()
             _ = records.db  # opened here first: its crash recovery must run before any host has a session running
+            records.ensure_study(plan)  # here, under the app's lock: hosts opening at once find one study row
             study = dict(plan=plan, data_dir=str(records.data_dir), database_url=records.database_url)
             if self.session_hosts == "ray":  # a Ray worker's folder is not ours: the paths absolute
                 from studies.run.sweep import absolute_database

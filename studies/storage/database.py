@@ -51,6 +51,7 @@ from studies.storage.telemetry import TelemetryMethods
 log = logging.getLogger(__name__)
 
 DEFAULT_DATABASE_URL = "sqlite:///data/dyad.db"
+PILOT_CODE_TRIES = 5  # a pilot's code chosen again when another process took it first
 CHECKPOINT_TRIES = 3  # wal_checkpoint(TRUNCATE) waits for readers itself (SQLite's busy timeout) each time
 _Row = TypeVar("_Row", bound=Base)
 
@@ -201,17 +202,26 @@ class Database(EnrollmentMethods, AnswerMethods, TelemetryMethods, AnnotationMet
     def add_pilot(self, study_id: int, slot: int, slot_code: str, group: str | None = None) -> Participant:
         """An experimenter's session of schedule slot `slot` (code `slot_code`): a participant row of its own,
         role `pilot`, code `<slot_code>-pilot<k>` (the first k free), and the assignment that says which slot
-        it ran (`{"kind": "pilot", "slot": slot, ...}`), in one transaction."""
-        with self._session() as s:
-            self._get(s, Study, study_id)
-            taken = set(s.scalars(select(Participant.code).where(Participant.study_id == study_id)))
-            code = next(c for k in range(1, len(taken) + 2) if (c := f"{slot_code}-pilot{k}") not in taken)
-            row = Participant(study_id=study_id, code=code, role=PILOT, group=group, status="enrolled", platform=None)
-            s.add(row)
-            s.flush()  # its id
-            decision = {"kind": "pilot", "slot": slot, "code": slot_code, "group": group}
-            s.add(Assignment(study_id=study_id, participant_id=row.id, decision=decision))
-        return row
+        it ran (`{"kind": "pilot", "slot": slot, ...}`), in one transaction. Session hosts are processes of
+        their own: two opening pilots at once may both choose a code, and the second to commit takes the next."""
+        for attempt in range(PILOT_CODE_TRIES):
+            try:
+                with self._session() as s:
+                    self._get(s, Study, study_id)
+                    taken = set(s.scalars(select(Participant.code).where(Participant.study_id == study_id)))
+                    code = next(c for k in range(1, len(taken) + 2) if (c := f"{slot_code}-pilot{k}") not in taken)
+                    row = Participant(
+                        study_id=study_id, code=code, role=PILOT, group=group, status="enrolled", platform=None
+                    )
+                    s.add(row)
+                    s.flush()  # its id; a code another process took meanwhile fails here (UNIQUE study, code)
+                    decision = {"kind": "pilot", "slot": slot, "code": slot_code, "group": group}
+                    s.add(Assignment(study_id=study_id, participant_id=row.id, decision=decision))
+                return row
+            except StorageError as exc:
+                if not isinstance(exc.__cause__, IntegrityError) or attempt == PILOT_CODE_TRIES - 1:
+                    raise
+        raise AssertionError("unreachable")
 
     def get_participant(self, participant_id: int) -> Participant:
         with self._session() as s:
