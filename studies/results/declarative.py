@@ -141,7 +141,7 @@ def _boundary_data(learner) -> list[dict[str, Any]]:
 CHECKS = {
     "stage1_greedy_policy is SEARCH-TRACK → REACH → GRASP": lambda s: s["stage1_greedy_policy"] == TARGET,
     "stage1_episodes_to_policy ≤ 15": lambda s: (s["stage1_episodes_to_policy"] or 99) <= 15,
-    "|stage2_boundary_x_m − reach_limit_m| < 0.05": lambda s: (
+    "stage2_boundary_x_m within 0.05 of reach_limit_m": lambda s: (  # no "|": the name goes in Markdown tables
         s["stage2_boundary_x_m"] is not None and abs(s["stage2_boundary_x_m"] - s["reach_limit_m"]) < 0.05
     ),
     "stage2 before p5 < after p5": lambda s: s["stage2_mean_reward_before_p5"] < s["stage2_mean_reward_after_p5"],
@@ -173,7 +173,7 @@ def why(claim: str, summary: dict[str, Any]) -> str:
         policy = " → ".join(summary["stage1_greedy_policy"] or []) or "none"
         return f"greedy policy {policy}, held from trial {summary['stage1_episodes_to_policy']}"
     x = summary["stage2_boundary_x_m"]
-    if claim.startswith("|stage2_boundary"):
+    if claim.startswith("stage2_boundary"):
         return "p5 never found" if x is None else f"p5 at x = {x:.3f} m (reach {summary['reach_limit_m']:.3f} m)"
     after = summary["stage2_mean_reward_after_p5"]
     p5 = "" if x is not None else ", p5 never found"
