@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import json
 from pathlib import PurePath
@@ -221,6 +222,7 @@ async def inputs_socket(websocket: WebSocket, session_id: str):
     rate = MessageRate(app.state.settings.connection_messages_per_s)  # this connection's limit
     held: list = []  # the newest drag dropped over the limit: submitted before the next other input
     while True:
+        await asyncio.sleep(0)  # a flood's buffered messages would be read one after another without yielding
         message = await websocket.receive()
         if message["type"] == "websocket.disconnect":
             return

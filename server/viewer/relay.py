@@ -197,6 +197,7 @@ async def relay(
 
     async def to_viser() -> None:
         while True:
+            await asyncio.sleep(0)  # a flood's buffered frames would be read (and dropped) without yielding
             message = await websocket.receive()
             if message["type"] == "websocket.disconnect":
                 return
