@@ -53,7 +53,9 @@ def start_round_holding_the_can(client, sid: str, token: str) -> None:
     can = client.app.state.registry.get(sid).live.body_positions()["red_can"]
     part = {"Authorization": f"Bearer {token}"}
     assert client.post(f"/api/sessions/{sid}/ready", params={"token": token}).json() == {"started": True}
-    wait_for(lambda: not study_status(client, sid)["study"]["waiting_for_participant"], what="the round to start")
+    # taken at once, as a person does who presses start and reaches for the can: before the session's
+    # thread has noticed the start, a grab made after it belongs to the round (it was once dropped with
+    # what was done to the frozen scene)
     grab = {"kind": "grab", "body": "red_can", "point": list(can), "target": list(can)}
     assert client.post(f"/api/sessions/{sid}/inputs", json=grab, headers=part).status_code == 202
     wait_for(lambda: study_status(client, sid)["holding"] == "red_can", what="the can in the person's hand")

@@ -46,8 +46,10 @@ def test_sessions_created_through_the_app_run_in_their_own_processes(tmp_path):
         live = client.app.state.registry.get(a).live  # what a test reads of a LiveSession, from the host
         assert live.viewer.scene.camera == CAMERAS["katana"] and live.viewer.client_count == 0
         assert live.world.config.control_dt == CONTROL_DT and live.world.robot == "katana" and len(live.inputs) == 0
-        seen = wait_for(lambda: (o := live.last_observation) is not None and o.images and o, 5.0, "an observation")
-        assert seen.images["pickup_camera"].ndim == 3 and (seen.images["pickup_camera"].min(axis=2) > 200).mean() > 0.3
+        # the host's camera shows the card once a frame rendered after it comes back (a busy machine: later)
+        white = lambda o: o is not None and o.images and (o.images["pickup_camera"].min(axis=2) > 200).mean() > 0.3  # noqa: E731
+        seen = wait_for(lambda: white(o := live.last_observation) and o, what="an observation showing the card")
+        assert seen.images["pickup_camera"].ndim == 3
         grab = {"kind": "grab", "body": "katana_link5", "point": [3.0, 0.0, 0.5], "target": [3.0, 0.0, 0.5]}
         r = client.post(inputs, json=grab, headers=person)  # refused in the app, by the host's rules and poses
         assert r.status_code == 422 and "katana_link5" in r.text, r.text

@@ -84,6 +84,9 @@ class StudyLiveSession(LiveSession):
         """The participant starts the round they are waiting at; False when no round is waiting."""
         if not self._waiting:
             return False
+        # What was done to the frozen scene goes now, not when the session thread next looks (up to a poll
+        # later, longer on a busy host): a grab made just after pressing start belongs to the round.
+        self.inputs.clear()
         self._round_started.set()
         return True
 
@@ -193,7 +196,6 @@ class StudyLiveSession(LiveSession):
         finally:
             self._waiting = False
             self.viewer.show_ready(False)
-        self.inputs.clear()  # what was done to a frozen scene does not carry into the round; a let-go does
 
     def _episode_ended(self, result, checkpoint) -> None:
         self.records.episode_ended(self.record, result, checkpoint)
