@@ -5,6 +5,13 @@ MuJoCo reads `MUJOCO_GL` once, when `mujoco` is imported; unset, it tries GLFW, 
 through which MuJoCo can be imported first (`sim`, `studies`, `server`) and by the benchmark scripts, so
 the choice holds whatever imports MuJoCo first; a `MUJOCO_GL` already set (e.g. `osmesa`) wins.
 
+It also has llvmpipe rasterise in the thread that renders (`LP_NUM_THREADS=0`, unless set): the images
+are small (160 x 120 for the learners, 640 x 480 at most) and a session renders from one thread, so
+llvmpipe's worker threads cost more to hand tiles to than they save. Measured beside two busy cores, the
+same images bit for bit: a Dexter stereo pair at 160 x 120 1.61 -> 1.07-1.29 ms of CPU, the Katana's
+camera 1.49 -> 0.78 ms, and at 640 x 480 4.24 -> 2.91 ms, wall time no longer either
+(benchmarks/bench_render_threads.py).
+
 `opengl_context(make)` turns the errors of a backend that cannot be loaded or cannot create a context into
 `NoRenderingError`, which names the fix; `check_rendering()` tries it once, before a run writes anything.
 This module imports MuJoCo only inside its functions: importing it must not load MuJoCo.
@@ -21,6 +28,7 @@ from typing import TypeVar
 from sim.errors import SimError
 
 DEFAULT_BACKEND = "egl"
+RENDER_THREADS = "0"  # llvmpipe's LP_NUM_THREADS: 0 rasterises in the calling thread
 FIX = (
     "install Mesa's EGL (apt-get install libegl1 libgl1-mesa-dri) and leave MUJOCO_GL unset or egl, "
     "or install OSMesa (apt-get install libosmesa6) and set MUJOCO_GL=osmesa"
@@ -34,7 +42,8 @@ class NoRenderingError(SimError, RuntimeError):
 
 
 def use_egl() -> str:
-    """Default `MUJOCO_GL` to EGL unless already set; the backend MuJoCo will use."""
+    """Default `MUJOCO_GL` to EGL and llvmpipe's threads to none unless already set; the backend MuJoCo will use."""
+    os.environ.setdefault("LP_NUM_THREADS", RENDER_THREADS)  # read by Mesa when it first loads, after this
     return os.environ.setdefault("MUJOCO_GL", DEFAULT_BACKEND)
 
 
