@@ -10,7 +10,8 @@ same bits whichever other frames are composed with it, so two readers of one fil
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from itertools import repeat
 
 import numpy as np
 
@@ -94,34 +95,50 @@ def compose(frames: Mapping[str, tuple[str, np.ndarray, np.ndarray]]) -> dict[st
 class ParentFrames:
     """The writer's side: world poses in, poses in parent frames out, given the body tree `parents`
     ({child: parent}; a frame not in it hangs from `world`). Parents' latest world poses are kept, so a
-    message may leave out parents that do not move (the static bodies, written once with the scene)."""
+    message may leave out parents that do not move (the static bodies, written once with the scene).
+    Where each frame's parent is found (in the message, kept from before, `world`) is worked out once a
+    frame list."""
 
     def __init__(self) -> None:
-        self._world: dict[str, Frame] = {}
+        self._world: dict[str, tuple[np.ndarray, np.ndarray, int]] = {}  # name -> (pos, quat, row) last written
+        self._plans: dict[tuple, tuple] = {}
 
-    def parents_of(self, names: list[str], parents: Mapping[str, str] | None) -> list[str]:
+    def parents_of(self, names: Sequence[str], parents: Mapping[str, str] | None) -> tuple[str, ...]:
         if not parents:
-            return [WORLD_FRAME] * len(names)
-        return [parents.get(n, WORLD_FRAME) for n in names]
+            return (WORLD_FRAME,) * len(names)
+        return tuple(parents.get(n, WORLD_FRAME) for n in names)
+
+    def _plan(self, names: tuple[str, ...], parents: tuple[str, ...]) -> tuple:
+        here = {n: k for k, n in enumerate(names)}
+        inside = [(k, here[p]) for k, p in enumerate(parents) if p != WORLD_FRAME and p in here]
+        outside = [(k, n, p) for k, (n, p) in enumerate(zip(names, parents, strict=True))
+                   if p != WORLD_FRAME and p not in here]  # fmt: skip
+        rows = np.array([k for k, _ in inside], dtype=np.intp)
+        sources = np.array([j for _, j in inside], dtype=np.intp)
+        return all(p == WORLD_FRAME for p in parents), rows, sources, outside
 
     def relative(
-        self, names: list[str], pos: np.ndarray, quat: np.ndarray, parents: list[str]
+        self, names: Sequence[str], pos: np.ndarray, quat: np.ndarray, parents: Sequence[str]
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(pos (N, 3), quat (N, 4)) of each named frame in its parent's frame."""
-        here = {n: k for k, n in enumerate(names)}
-        for k, n in enumerate(names):
-            self._world[n] = (pos[k], quat[k])
-        if all(p == WORLD_FRAME for p in parents):
-            return pos, quat
+        """(pos (N, 3), quat (N, 4)) of each named frame in its parent's frame. `pos` and `quat` are kept
+        (the parents of later messages): the caller hands over arrays it does not change."""
+        names, parents = tuple(names), tuple(parents)
+        key = (names, parents)
+        plan = self._plans.get(key)
+        if plan is None:
+            plan = self._plans[key] = self._plan(names, parents)
+        all_world, rows, sources, outside = plan
         ppos, pquat = np.zeros_like(pos), np.zeros_like(quat)
-        ppos[:], pquat[:, 0] = 0.0, 1.0  # identity for children of `world`
-        for k, (n, p) in enumerate(zip(names, parents, strict=True)):
-            if p == WORLD_FRAME:
-                continue
-            if p in here:
-                ppos[k], pquat[k] = pos[here[p]], quat[here[p]]
-            elif p in self._world:
-                ppos[k], pquat[k] = self._world[p]
-            else:
+        pquat[:, 0] = 1.0  # identity for children of `world`
+        ppos[rows], pquat[rows] = pos[sources], quat[sources]
+        for k, n, p in outside:
+            kept = self._world.get(p)
+            if kept is None:
                 raise RecordingError(f"frame {n!r}: its parent {p!r} has no pose yet; write the parent first")
+            P, Q, j = kept
+            ppos[k], pquat[k] = P[j], Q[j]
+        rows_of = zip(repeat(pos), repeat(quat), range(len(names)))
+        self._world.update(zip(names, rows_of, strict=False))
+        if all_world:
+            return pos, quat
         return relative_to_parents(pos, quat, ppos, pquat)

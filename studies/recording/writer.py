@@ -27,6 +27,7 @@ from sim.geometry import GeomSpec, Pose
 from studies.recording import channels as ch
 from studies.recording.errors import RecordingError
 from studies.recording.frame_tree import ParentFrames
+from studies.recording.tf_encoding import FrameTransformsEncoder
 from studies.storage.private_files import private_file
 
 # Seconds of wall time between automatic flushes: bounds what a SIGKILL can lose to about this much.
@@ -168,7 +169,12 @@ class SessionRecorder:
         self._closed = False
         self._count = 0
         self._last_flush = time.monotonic()
-        self._tf = fc.FrameTransformsChannel(ch.TOPIC_TF, context=context)
+        # /tf's messages are encoded here (tf_encoding: the SDK's bytes, without a Python object a body)
+        # and logged raw on a channel with the SDK's own schema, as FrameTransformsChannel would write.
+        self._tf = foxglove.Channel(
+            ch.TOPIC_TF, schema=fm.FrameTransforms.get_schema(), message_encoding="protobuf", context=context
+        )
+        self._tf_bytes = FrameTransformsEncoder()
         self._frames = ParentFrames()  # world poses -> poses in parent frames
         self._scene = fc.SceneUpdateChannel(ch.TOPIC_SCENE, context=context)
         self._log = fc.LogChannel(ch.TOPIC_LOG, context=context)
@@ -219,26 +225,24 @@ class SessionRecorder:
         """One FrameTransforms message of world poses, each written in its parent's frame: `parents` is
         the body tree ({child: parent}, `World.frame_parents()`); a frame not in it hangs from `world`.
         A parent left out of this message must have been written before (static bodies, once)."""
-        ns = self._check_open(t)
-        stamp = _stamp(ns)
-        names = [p.name for p in poses]
-        if ch.WORLD_FRAME in names:
-            raise RecordingError(f"a pose cannot be named {ch.WORLD_FRAME!r}: it is the root frame")
-        tree = self._frames.parents_of(names, parents)
         pos = np.array([_floats(p.pos) for p in poses], dtype=float).reshape(-1, 3)
         quat = np.array([_floats(p.quat) for p in poses], dtype=float).reshape(-1, 4)
+        self.write_frames(t, [p.name for p in poses], pos, quat, parents)
+
+    def write_frames(
+        self, t: float, names: list[str] | tuple[str, ...], pos: np.ndarray, quat: np.ndarray,
+        parents: Mapping[str, str] | None = None,
+    ) -> None:  # fmt: skip
+        """`write_transforms` from arrays: world positions (N, 3) and wxyz quaternions (N, 4) of `names`."""
+        ns = self._check_open(t)
+        names = tuple(names)
+        if ch.WORLD_FRAME in names:
+            raise RecordingError(f"a pose cannot be named {ch.WORLD_FRAME!r}: it is the root frame")
+        pos = np.array(pos, dtype=float).reshape(-1, 3)  # copies: the frame tree keeps them
+        quat = np.array(quat, dtype=float).reshape(-1, 4)
+        tree = self._frames.parents_of(names, parents)
         rel_pos, rel_quat = self._frames.relative(names, pos, quat, tree)
-        transforms = [
-            fm.FrameTransform(
-                timestamp=stamp,
-                parent_frame_id=parent,
-                child_frame_id=name,
-                translation=_vec(rel_pos[k]),
-                rotation=_quat(rel_quat[k]),
-            )
-            for k, (name, parent) in enumerate(zip(names, tree, strict=True))
-        ]
-        self._tf.log(fm.FrameTransforms(transforms=transforms), log_time=ns)
+        self._tf.log(self._tf_bytes.encode(ns, names, tree, rel_pos, rel_quat), log_time=ns)
         self._wrote()
 
     def write_scene(self, t: float, geoms: list[GeomSpec]) -> None:

@@ -98,7 +98,10 @@ class SessionLog:
                 )
             self._next["joint"] = t + 1.0 / self.rates.joint_hz
         if t >= self._next["tf"] - 1e-9:  # static bodies were written with the scene
-            self.recorder.write_transforms(t, self.world.poses(moving_only=True), self._parents)
+            # world.poses(moving_only=True) as two arrays, without a Pose a body
+            d, idx = self.world.data, self.world.index
+            ids = idx.moving_bodies
+            self.recorder.write_frames(t, idx.moving_names, d.xpos[ids], d.xquat[ids], self._parents)
             self._next["tf"] = t + 1.0 / self.rates.tf_hz
         if obs.images and t >= self._next["image"] - 1e-9 and obs.image_time != self._last_image_time:
             for cam, img in obs.images.items():
