@@ -38,3 +38,21 @@ def test_fast_encoded_messages_equal_the_general_encoding():
     np.testing.assert_array_equal(joints["position"], np.concatenate(list(obs.joint_pos.values())))
     np.testing.assert_array_equal(joints["velocity"], np.concatenate(list(obs.joint_vel.values())))
     assert inp == {"participant": "P07", **input_to_dict(drag)} | {"target": list(drag.target)}
+
+
+def test_joint_states_command_follows_the_servos_targets():
+    world = World(WorldConfig(render_cameras=False))
+    world.reset("dexter_table", 0)
+    rec = Capture()
+    log = SessionLog(rec, world, "P07", "scripted", LogRates(joint_hz=100.0))
+    ctrl = np.concatenate([g.actuators for g in world.index.groups.values()])
+    commands = []
+    for head in ([0.3, 0.2], [0.3, 0.2], [-0.1, 0.4]):  # the command kept, then changed
+        obs = world.step({"head": head})
+        log.tick(obs)
+        commands.append(world.data.ctrl[ctrl].copy())
+    got = [m["command"] for topic, m in rec.messages if topic == "/joint_states"]
+    assert len(got) == 3
+    for sent, expected in zip(got, commands, strict=True):
+        np.testing.assert_array_equal(sent, expected)
+    assert got[1] == got[0] and got[2] != got[1]

@@ -54,6 +54,7 @@ class SessionLog:
         self._joint_prefix = (
             json.dumps({"robot": self._robot, "names": names}, separators=(",", ":"))[:-1] + ',"position":['
         ).encode()
+        self._command_key, self._command_text = None, b""
         # Every episode restarts the world's clock; the recording's timeline is the session's, so each
         # episode is written at `offset` + its simulated time.
         self.offset = 0.0
@@ -76,14 +77,19 @@ class SessionLog:
             position = np.concatenate(list(obs.joint_pos.values()))
             velocity = np.concatenate(list(obs.joint_vel.values()))
             command = self.world.data.ctrl[self._ctrl]
-            if np.isfinite(position).all() and np.isfinite(velocity).all() and np.isfinite(command).all():
+            # a sum is finite only if every term is (an overflow of finite terms takes the general path)
+            if np.isfinite(position.sum() + velocity.sum() + command.sum()):
                 # Fixed shape: the JSON is a prefix and three number lists, no json.dumps (repr of a float
-                # is valid JSON and round-trips exactly).
+                # is valid JSON and round-trips exactly). The command changes when the learner's does:
+                # its text is kept from the last message.
+                key = command.tobytes()
+                if key != self._command_key:
+                    text = b'],"command":[' + ",".join(map(repr, command.tolist())).encode() + b"]}"
+                    self._command_key, self._command_text = key, text
                 body = b'],"velocity":['.join(
                     (",".join(map(repr, position.tolist())).encode(), ",".join(map(repr, velocity.tolist())).encode())
                 )
-                body += b'],"command":[' + ",".join(map(repr, command.tolist())).encode()
-                self.recorder.write_json_bytes(TOPIC_JOINT_STATES, t, self._joint_prefix + body + b"]}")
+                self.recorder.write_json_bytes(TOPIC_JOINT_STATES, t, self._joint_prefix + body + self._command_text)
             else:  # never reached by a sane world; keep the message valid JSON (NaN becomes an error there)
                 self.recorder.write_json(
                     TOPIC_JOINT_STATES,
