@@ -72,11 +72,15 @@ def test_kill_9_of_a_host_fails_that_session_alone_and_the_reload_resumes_it(tmp
         sid, token = viewer.split("/")[2].split("?")[0], viewer.split("token=")[1]
         play_round(client, sid, token)  # round 1 ends: a checkpoint at episode 2
         wait_for(lambda: study_status(client, sid)["study"]["waiting_for_participant"], what="round 2 to wait")
-        assert client.post(f"/api/sessions/{sid}/ready", params={"token": token}).json() == {"started": True}
-        wait_for(lambda: not study_status(client, sid)["study"]["waiting_for_participant"], what="round 2")
+        # the other's late steps (> 5 ms behind) in a second of its time before the kill: what this machine's
+        # load makes late anyway, for the second after the kill to be judged against
+        base0 = _status(client, other)
+        wait_for(lambda: _status(client, other)["sim_time"] >= base0["sim_time"] + 1.0, 5.0, "1 s before the kill")
+        late_anyway = _status(client, other)["late_steps"] - base0["late_steps"]
         crashed = study_status(client, sid)["study"]
         pid = _status(client, sid)["host"]["pid"]
-        before = _status(client, other)
+        assert client.post(f"/api/sessions/{sid}/ready", params={"token": token}).json() == {"started": True}
+        before = _status(client, other)  # and round 2 (under a second) is killed before it ends, however busy
 
         os.kill(pid, signal.SIGKILL)
         killed_at = time.monotonic()
@@ -92,7 +96,8 @@ def test_kill_9_of_a_host_fails_that_session_alone_and_the_reload_resumes_it(tmp
         wall = time.monotonic() - t0
         after = _status(client, other)
         assert after["state"] == "running" and 0.8 < wall < 1.5, wall  # real time, at the snapshots' 20 Hz
-        assert after["late_steps"] - before["late_steps"] <= 5
+        # no more than the load makes late anyway (a second's count varies: threefold and 10 steps of slack)
+        assert after["late_steps"] - before["late_steps"] <= 3 * late_anyway + 10, (late_anyway, before, after)
 
         db = client.app.state.registry.records.db
         row = wait_for(lambda: (r := db.get_session(crashed["db_session"])).status == "recovered" and r, 5.0, "salvage")
