@@ -11,7 +11,7 @@ no larger than `max_area` (the person's shirt is bluish and large), in both view
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -156,18 +156,20 @@ class GesturePerception:
             self._last_image_time = frame.image_time
             self._images = self._visual(frame, base, image_head)
         human, obj, image_head = self._images
-        moved = None if image_head is None else head - image_head
-        if moved is not None:  # where the feature is now, after the head moved since the image
-            human = None if human is None else human + np.array([moved[0], -moved[1]])
-            obj = None if obj is None else obj + np.array([moved[0], -moved[1]])
+        if image_head is not None and (human is not None or obj is not None):
+            # where the feature is now, after the head moved since the image
+            moved = head - image_head
+            shift = np.array([moved[0], -moved[1]])
+            human = None if human is None else human + shift
+            obj = None if obj is None else obj + shift
         pos = self._position
         other = base.other_position
-        F = [
-            *(pos if pos is not None else np.full(3, np.nan)),
-            0.0 if obj is None else 1.0,
-            *(other[:2] if other is not None else np.full(2, np.nan)),
-            self._human_area,
-        ]
-        # seed 001's schemas read `object_position` and `target_image`: the object of interest's
-        view = replace(base, object_position=pos, target_image=obj)
-        return GesturePercept(human, obj, pos, self._human_area, base.new_regions, np.array(F, float), view)
+        F = np.empty(len(FEATURES))
+        F[:3] = np.nan if pos is None else pos
+        F[3] = 0.0 if obj is None else 1.0
+        F[4:6] = np.nan if other is None else other[:2]
+        F[6] = self._human_area
+        # seed 001's schemas read `object_position` and `target_image`: the object of interest's. The
+        # percept is this step's own (Perception.perceive makes a new one a call): set, not copied.
+        base.object_position, base.target_image = pos, obj
+        return GesturePercept(human, obj, pos, self._human_area, base.new_regions, F, base)
