@@ -311,6 +311,15 @@ class CognitiveMapLearner:
             for i, p in enumerate(self.map_.prototypes_)
         ]
 
+    def summary(self) -> dict[str, Any]:
+        """What it has learned so far, in a few JSON-ready numbers cheap enough for a status pushed several
+        times a second: the goal driving it, the map's states and transitions, the card onsets seen this
+        episode, and each goal's largest eq. 3 weight."""
+        m = self.map_
+        weights = {g: float(np.max(w)) if len(w) else 0.0 for g, w in list(m.goal_weights_.items())}
+        return {"active_goal": m.active_goal, "states": m.n_states, "transitions": len(m.transitions_),
+                "rewards": self.rewards_, "max_goal_weight": weights, "learning": self.learning_}  # fmt: skip
+
     # -- persistence -----------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         """The learned map and the loop's state, as plain JSON-ready values (round-trips exactly)."""

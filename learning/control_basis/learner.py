@@ -310,6 +310,13 @@ class ControlBasisLearner:
             a.stop()
         self._closed, self._prev = True, None
 
+    def summary(self) -> dict[str, Any]:
+        """What it has learned so far, in a few JSON-ready numbers cheap enough for a status pushed several
+        times a second: the actions of this episode, the hidden-state boundaries found, the states Q knows
+        and the state-action pairs whose successors it has seen."""
+        return {"actions": getattr(self, "_n_actions", 0), "boundaries": len(self.discovery.boundaries),
+                "q_states": len(self.q.q_), "successor_pairs": len(self.successors)}  # fmt: skip
+
     # -- persistence ----------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         """Q, Algorithm 1's state, the successor model and the saccade memory. The background model is

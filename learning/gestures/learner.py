@@ -349,6 +349,15 @@ class GestureLearner:
             a.stop()
         self._closed, self._prev = True, None
 
+    def summary(self) -> dict[str, Any]:
+        """What it has learned so far, in a few JSON-ready values cheap enough for a status pushed several
+        times a second: the stage of this round, the trials it learns its context boundary from, that
+        boundary (None until found) and whether it knows the empty scene."""
+        boundary = self.boundary
+        return {"stage": getattr(self, "stage", None), "trials": len(self.trials),
+                "boundary": None if boundary is None else boundary.to_dict(),
+                "background_learned": self.background_learned}  # fmt: skip
+
     # -- persistence ----------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         return {
