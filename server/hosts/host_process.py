@@ -2,7 +2,8 @@
 
 It owns the session's world, learner, recorder and viewer (`LiveSession` or `StudyLiveSession`, the same
 thread as in-process). Its main thread reads the app's messages and pushes a `Snapshot` every
-1/`snapshot_hz` s and right after each control; it never waits on the app. When the app's end of the
+1/`snapshot_hz` s and right after each control (with what `server.hosts.host_views` reads of the
+participant's panel and the learner); it never waits on the app. When the app's end of the
 pipe closes (the app died), it stops the session as a stop would, so the recording is closed and the
 row marked; so does SIGTERM, and a session that ends by itself (a failure, the linger after its last
 episode) ends its host. SIGINT is ignored: a Ctrl-C in the app's terminal reaches the whole process
@@ -21,6 +22,7 @@ import time
 from typing import Any
 
 from server.errors import SessionStateError
+from server.hosts import host_views
 from server.hosts.messages import (
     Closed,
     Control,
@@ -79,6 +81,7 @@ def host_main(spec: HostSpec, conn) -> None:
             os.getpid(), spec.viewer_host, live.viewer_port, getattr(live, "viewer_key", spec.viewer_key),
             live.robot, live.rules, getattr(live, "record", None), getattr(live.viewer, "scene", None),
             getattr(live.world, "config", None), getattr(live.viewer, "drag_targets", None),
+            host_views.instructions(live.viewer), host_views.control_ids(live.viewer),
         )
     )  # fmt: skip
     loop = _HostLoop(live, spec, conn, terminated)
@@ -100,6 +103,7 @@ class _HostLoop:
         self.period = 1.0 / spec.snapshot_hz
         self.acked = 0  # the last control applied
         self.error: str | None = None  # the last control refused
+        self.learner: dict[str, Any] | None = None  # the learner's summary as last read
 
     def serve(self) -> None:
         """Until the app says stop or goes away, SIGTERM, or the session ends by itself (a failure, the
@@ -137,7 +141,12 @@ class _HostLoop:
 
     def snapshot(self) -> Snapshot:
         live = self.live
-        return Snapshot(self.acked, time.time(), live.status(), live.body_positions(), self.error)
+        try:  # read while the session's thread learns: a summary caught mid-change waits for the next one
+            self.learner = host_views.learner_summary(live)
+        except Exception:
+            log.debug("session %s: the learner's summary could not be read this time", live.name, exc_info=True)
+        panel = host_views.panel(live.viewer)
+        return Snapshot(self.acked, time.time(), live.status(), live.body_positions(), self.error, panel, self.learner)
 
 
 def _apply(live, action: str) -> str | None:

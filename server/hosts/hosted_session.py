@@ -5,13 +5,15 @@ over a pipe (`ProcessTransport`, the default) or a Ray actor running the same lo
 (`server.hosts.ray_host.RayTransport`), then never waits on it: controls, inputs and notes go to a
 sender thread (so a host that reads slowly cannot block the event loop or a request; inputs beyond
 `queue_size` unsent are refused, as a full InputQueue refuses them), and a watcher thread takes in the
-host's snapshots. Reads (`status()`, `state`, `body_positions()`, ...) return the latest snapshot. A
-control is checked here against the state as last known and applied locally at once (the state it asks
-for is shown until a snapshot that has seen it arrives), so the API's answers are as immediate as
-in-process. When the host's connection ends without its `Closed` (killed, crashed, its Ray actor or
-node lost), the watcher marks the session `failed` at once and then calls `on_death`, which salvages
-the session's recording (`server.hosts.host_recovery`). For tests and monitors, `viewer.scene` and
-`world.config` come with the host's `Opened` (`server.hosts.remote_views`), and `last_observation` is
+host's snapshots. Reads (`status()`, `state`, `body_positions()`, ...) return the latest snapshot; its
+`status()` has, beyond an in-process session's, the participant's `panel` as shown and the `learner`'s
+summary (`server.hosts.host_views`). A control is checked here against the state as last known and
+applied locally at once (the state it asks for is shown until a snapshot that has seen it arrives), so
+the API's answers are as immediate as in-process. When the host's connection ends without its `Closed`
+(killed, crashed, its Ray actor or node lost), the watcher marks the session `failed` at once and then
+calls `on_death`, which salvages the session's recording (`server.hosts.host_recovery`). For tests and
+monitors, `viewer.scene`, `.instructions`, `.control_ids` and `world.config` come with the host's
+`Opened` (`server.hosts.remote_views`; `viewer.panel` follows the snapshots), and `last_observation` is
 asked of the host (`Observe`), waiting up to OBSERVE_TIMEOUT for its answer.
 """
 
@@ -80,6 +82,8 @@ class HostedSession:
         self.error: str | None = None
         self._state = "opening"
         self._status: dict[str, Any] = {}
+        self._panel: dict[str, Any] | None = None  # the participant's panel as the latest snapshot had it
+        self._learner: dict[str, Any] | None = None  # the learner's summary as the latest snapshot had it
         self._bodies: dict[str, list[float]] = {}
         self._waiting_cleared = False  # "ready" sent, not yet seen by a snapshot
         self._seq = 0  # controls sent
@@ -124,7 +128,9 @@ class HostedSession:
         self.robot, self.rules, self.record = first.robot, first.rules, first.record
         if first.scene is not None:
             clients = lambda: int(self._status.get("viewer_clients", 0))  # noqa: E731
-            self.viewer = RemoteViewer(first.scene, clients, dict(first.drag_targets or {}))
+            panel = lambda: self._panel  # noqa: E731
+            targets, ids = dict(first.drag_targets or {}), dict(first.control_ids or {})
+            self.viewer = RemoteViewer(first.scene, clients, targets, first.instructions, ids, panel)
         if first.world_config is not None:
             self.world = RemoteWorld(first.world_config, first.robot)
         self._state = "ready"
@@ -189,6 +195,7 @@ class HostedSession:
     def _take(self, snap: Snapshot) -> None:
         with self._lock:
             self._status, self._bodies, self._acked = snap.status, snap.body_positions, snap.acked
+            self._panel, self._learner = snap.panel, snap.learner
             self.last_snapshot_at = time.monotonic()
             if snap.acked >= self._seq:  # it has seen every control sent: its state is the state
                 self._state = snap.status.get("state", self._state)
@@ -357,6 +364,10 @@ class HostedSession:
                 status["study"] = {**study, "waiting_for_participant": False}
         status.update(state=state, robot=self.robot, error=self.error if state == "failed" else status.get("error"))
         status.setdefault("steps", 0)
+        if self._panel is not None:  # what the participant's panel shows (host_views.panel)
+            status["panel"] = self._panel
+        if self._learner is not None:  # what the learner has learned so far (host_views.learner_summary)
+            status["learner"] = self._learner
         age = time.monotonic() - self.last_snapshot_at if self.last_snapshot_at else None
         status["host"] = {  # snapshot_age_s: how old this status is (a host that stalls shows it growing)
             **self.transport.info(), "pid": self.pid, "snapshot_age_s": None if age is None else round(age, 3),

@@ -3,7 +3,8 @@
 A host is built from a `HostSpec` (picklable: names, numbers, a compiled `StudyPlan`, paths and a
 database URL, nothing that holds a thread, port or file). In: controls, inputs and notes, each numbered
 (`seq`). Out: `Opened` (or `OpenFailed`) once, then a `Snapshot` pushed several times a second and at
-once after each control, and `Closed` when the host ends. Nothing of the app's waits for an answer: it
+once after each control (the session's status, its bodies' poses, the participant's panel as shown and
+the learner's summary), and `Closed` when the host ends. Nothing of the app's waits for an answer: it
 reads the latest snapshot; only a test's or monitor's `Observe` is answered (`Observed`, the robot's
 senses with their images, too large to push). The spec names where the host's viewer is reached
 (`Opened.viewer_host`), not assumed to be the app's machine, so a host may run elsewhere (issue 17).
@@ -95,6 +96,8 @@ class Opened:
     scene: Any = None  # the viewer's SceneDescription (what it draws, its initial camera)
     world_config: Any = None  # the world's WorldConfig
     drag_targets: dict[str, tuple[str, int]] | None = None  # body -> the viewer's (scene node, instance) of it
+    instructions: str = ""  # the panel's instructions, as the participant reads them
+    control_ids: dict[str, str] | None = None  # panel control role -> its viser GUI id (host_views.control_ids)
 
 
 @dataclass(frozen=True)
@@ -109,6 +112,8 @@ class Snapshot:
     status: dict[str, Any]  # LiveSession.status()
     body_positions: dict[str, list[float]] = field(default_factory=dict)
     control_error: str | None = None  # the last control the session refused (SessionStateError)
+    panel: dict[str, Any] | None = None  # the participant's panel as shown (host_views.panel)
+    learner: dict[str, Any] | None = None  # the learner's name and summary() (host_views.learner_summary)
 
 
 @dataclass(frozen=True)
