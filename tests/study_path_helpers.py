@@ -73,3 +73,27 @@ def play_round(client: TestClient, sid: str, token: str) -> int:
     assert r.status_code == 200 and r.json() == {"started": True}, r.text
     wait_for(lambda: len(study_status(client, sid)["study"]["results"]) > done, what="the round to end")
     return done + 1
+
+
+def checkpoint_bodies(checkpoint, protocol_path: Path) -> dict[str, list[float]]:
+    """Every body's world position [m] in the world `checkpoint` saved, restored in a World of the
+    protocol's [world]: what a participant resuming from it sees (its session host publishes the same)."""
+    from sim.world import World
+    from studies.protocols.protocol import load_protocol
+    from studies.run.runner import world_config_for
+
+    world = World(world_config_for(load_protocol(protocol_path)))
+    try:
+        world.set_state(checkpoint.world)
+        return {p.name: [float(v) for v in p.pos] for p in world.poses()}
+    finally:
+        world.close()
+
+
+def assert_same_bodies(seen: dict[str, list[float]], saved: dict[str, list[float]]) -> None:
+    """Every body of `saved` where it is in `seen` (the published poses), to 1e-9 m."""
+    import numpy as np
+
+    assert seen.keys() == saved.keys(), sorted(set(seen) ^ set(saved))
+    for name, pos in saved.items():
+        np.testing.assert_allclose(seen[name], pos, atol=1e-9, err_msg=name)

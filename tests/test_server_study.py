@@ -1,10 +1,11 @@
-"""Study sessions live: a protocol's participant runs in a session thread with a real participant whose
+"""Study sessions live: a protocol's participant runs in a session host with a real participant whose
 inputs come through the API and the viewer; episodes reach the database, the session reaches an MCAP
 file; pause, resume, stop, participant-paced rounds; a crash fails only its session; experimenters
 watching through the relay cannot drive.
 
 The protocol is a small one written for these tests (short timeouts, a scripted arm), offered through
-`Settings.protocol_dir`; every session here is real (a World in a thread, a viser server on 127.0.0.1).
+`Settings.protocol_dir`; every session here is real (a World in a session host of its own, a viser
+server on 127.0.0.1), but the crash's, whose learner is broken in this process (a session thread).
 """
 
 from __future__ import annotations
@@ -79,12 +80,14 @@ def data(tmp_path_factory):
     return folder
 
 
+def settings_of(data, **more) -> Settings:
+    return Settings(experimenter_token=TOKEN, data_dir=data, protocol_dir=data / "protocols", viser_port_start=0,
+                    **more)  # fmt: skip
+
+
 @pytest.fixture(scope="module")
 def app(data):
-    # session_hosts: the tests read the in-process viewer and make the learner fail in this process
-    settings = Settings(experimenter_token=TOKEN, data_dir=data, protocol_dir=data / "protocols", viser_port_start=0,
-                        session_hosts="thread")  # fmt: skip
-    return create_app(settings)
+    return create_app(settings_of(data))
 
 
 @pytest.fixture(scope="module")
@@ -131,7 +134,7 @@ def test_a_study_session_runs_live_is_recorded_and_can_be_paused_and_stopped(cli
     live = app.state.registry.get(sid).live
     study = wait_for(lambda: (s := status(client, sid)["study"])["db_status"] == "running" and s, what="running")
     assert study["episodes"] == 3 and study["episode"] == 1 and study["learner_state"] == "new"
-    assert "Hand the robot the red can." in live.viewer._instructions
+    assert "Hand the robot the red can." in live.viewer.instructions
 
     # The participant takes the red can and pulls it towards the robot, through the API.
     can = np.array(wait_for(lambda: live.body_positions().get("red_can"), what="the can"))
@@ -200,16 +203,15 @@ def test_a_study_session_runs_live_is_recorded_and_can_be_paused_and_stopped(cli
 def test_a_paced_session_waits_for_its_participant_then_completes(client, app):
     created = create(client, protocol="live_quick", start=True, paced=True)
     sid, token = created["id"], created["participant_token"]
-    live = app.state.registry.get(sid).live
     wait_for(lambda: status(client, sid)["study"]["waiting_for_participant"], what="the round to wait")
-    assert live.viewer.controls["ready"].visible
+    wait_for(lambda: "ready" in status(client, sid)["panel"]["shown"], what="the start button on the panel")
     time.sleep(0.2)
     assert status(client, sid)["sim_time"] == 0.0  # nothing moves until the participant starts the round
     r = client.post(f"/api/sessions/{sid}/ready", params={"token": token})
     assert r.status_code == 200 and r.json() == {"started": True}
     st = wait_for(lambda: (s := status(client, sid))["state"] == "finished" and s, what="the session to finish")
     assert st["study"]["db_status"] == "completed" and st["study"]["results"][0]["outcome"] == "script_completed"
-    assert not live.viewer.controls["ready"].visible
+    assert "ready" not in st["panel"]["shown"]
     assert client.post(f"/api/sessions/{sid}/ready", params={"token": token}).json() == {"started": False}
     assert client.get(f"/s/{sid}", params={"token": token}).status_code == 200  # the thank-you stays up
     assert client.post(f"/api/sessions/{sid}/pause", headers=EXP).status_code == 409
@@ -229,12 +231,24 @@ def test_a_paced_session_waits_for_its_participant_then_completes(client, app):
     client.post(f"/api/sessions/{second['id']}/stop", headers=EXP)
 
 
-def test_a_crash_in_the_session_thread_fails_only_that_session(client, app, monkeypatch):
+@pytest.fixture
+def thread_client(tmp_path):
+    """A studio of its own (its own folder and database) whose sessions are threads of this process."""
+    (tmp_path / "protocols").mkdir()
+    (tmp_path / "protocols" / "live_test.toml").write_text(PROTOCOL.format(linger=30.0, episodes=3, timeout=1.5,
+                                                                           participants=1))  # fmt: skip
+    # session_hosts: the learner is broken in this process, which only a session thread of it runs
+    with TestClient(create_app(settings_of(tmp_path, session_hosts="thread"))) as c:
+        yield c
+
+
+def test_a_crash_in_the_session_thread_fails_only_that_session(thread_client, monkeypatch):
     from learning.scripted import ScriptedLearner
 
     def broken(self, frame):
         raise ZeroDivisionError("the learner broke")
 
+    client = thread_client
     monkeypatch.setattr(ScriptedLearner, "act", broken)
     created = create(client, protocol="live_test", start=True)
     sid = created["id"]
@@ -272,7 +286,7 @@ def test_an_experimenter_watches_through_the_relay_but_cannot_drive(client, app)
     created = create(client, scenario="katana_pick_place", start=True)
     sid, token = created["id"], created["participant_token"]
     live = app.state.registry.get(sid).live
-    show = live.viewer.controls["show_card"]._impl.uuid
+    show = live.viewer.control_ids["show_card"]
     node, index = live.viewer.drag_targets["red_can"]
     can = np.array(wait_for(lambda: live.body_positions().get("red_can"), what="the can"))
     # Viser admits a client (and runs its callbacks) once it has sent its camera, as a browser does first.
@@ -298,9 +312,8 @@ def test_an_experimenter_watches_through_the_relay_but_cannot_drive(client, app)
         ws.send_bytes(_drag("start", node, index, can, can))
         ws.send_bytes(_drag("update", node, index, can, can + [-0.1, -0.1, 0.05]))
         ws.send_bytes(b"\xc1 not msgpack")
+        # viser counts a client once its first camera has arrived: the watcher's camera reached the viewer
         wait_for(lambda: live.viewer.client_count == 1, what="the watcher's viewer client")
-        client_id = next(iter(live.viewer.server.get_clients()))
-        wait_for(lambda: live.viewer.server.get_clients()[client_id].camera.position[0] == 1.0, what="the camera")
         time.sleep(0.3)
     st = status(client, sid)
     assert not st["card_shown"] and st["holding"] is None and len(live.inputs) == 0
@@ -318,17 +331,18 @@ def test_an_experimenter_watches_through_the_relay_but_cannot_drive(client, app)
 
 
 def test_the_served_demo_is_a_paced_study_session_of_the_demo_protocol(tmp_path):
-    settings = Settings(experimenter_token=TOKEN, data_dir=tmp_path, viser_port_start=0, session_hosts="thread")
+    settings = Settings(experimenter_token=TOKEN, data_dir=tmp_path, viser_port_start=0)
     with TestClient(create_app(settings, demo_protocol="demo")) as c:
         entry, token = c.app.state.demo
         assert entry.protocol == "demo" and entry.participant == "P01"
         live = entry.live
         wait_for(lambda: live.status()["study"]["waiting_for_participant"], what="the first round to wait")
-        panel = live.viewer._status.content
+        panel = wait_for(lambda: "Start the round" in (p := live.status()["panel"]["status"]) and p, what="the panel")
         assert "Round 1 of 2 · train" in panel and "Start the round" in panel
-        assert "Watch the robot pick up the can" in live.viewer._instructions  # the protocol's instructions
+        assert "Watch the robot pick up the can" in live.viewer.instructions  # the protocol's instructions
         assert c.get(f"/s/{entry.id}", params={"token": token}).status_code == 200
         assert c.post(f"/api/sessions/{entry.id}/ready", params={"token": token}).json() == {"started": True}
         wait_for(lambda: live.status()["sim_time"] > 0.1, what="the round to run")
-        wait_for(lambda: "The robot: following its script" in live.viewer._status.content, what="the learner's status")
+        following = lambda: "The robot: following its script" in live.status()["panel"]["status"]  # noqa: E731
+        wait_for(following, what="the learner's status on the panel")
     assert live.state == "stopped" and live.record.status == "aborted"

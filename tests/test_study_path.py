@@ -1,6 +1,7 @@
 """The participant's path through a study over HTTP: link, consent, instructions, live session, completion
 code; coming back mid-session (same live session, or resumed from the checkpoint after a restart);
-withdrawal; bad input. Every session is real (a World in a thread, a viser server, SQLite, MCAP files).
+withdrawal; bad input. Every session is real (a World in a session host, a viser server, SQLite, MCAP
+files).
 """
 
 from __future__ import annotations
@@ -13,6 +14,9 @@ from sqlalchemy import text
 from study_path_helpers import (
     EXP,
     PID,
+    PROTOCOLS,
+    assert_same_bodies,
+    checkpoint_bodies,
     join_and_consent,
     live_of,
     play_round,
@@ -47,7 +51,7 @@ def test_the_link_shows_the_versioned_consent_and_stores_nothing_before_it(tmp_p
 
 
 def test_link_consent_instructions_session_completion_code(tmp_path):
-    with studio(tmp_path, 8840, session_hosts="thread") as client:  # reads the in-process viewer
+    with studio(tmp_path, 8840) as client:
         nxt = join_and_consent(client, STUDY, STUDY_ID="prolific-study-1", SESSION_ID="prolific-session-1")
         assert nxt == {"next": f"/study/{STUDY}/instructions"} and client.cookies.get("dyad_study")
         protocol = load_protocol(client.app.state.registry.protocols()[STUDY])
@@ -76,13 +80,14 @@ def test_link_consent_instructions_session_completion_code(tmp_path):
         viewer = client.post(f"/study/{STUDY}/session").json()["viewer"]
         sid, token, live = live_of(client, viewer)
         assert client.get(viewer).status_code == 200  # the 3D viewer page
-        assert f"]({'/study/' + STUDY}/instructions)" in live.viewer._instructions  # step out, or withdraw
+        assert f"]({'/study/' + STUDY}/instructions)" in live.viewer.instructions  # step out, or withdraw
         for k in range(3):
             play_round(client, sid, token)
             if k < 2:
                 assert client.get(f"/study/{STUDY}/status").json()["completion_code"] is None
         st = wait_for(lambda: (s := study_status(client, sid))["state"] == "finished" and s, what="the end")
-        assert f"/study/{STUDY}/complete" in live.viewer._status.content  # the panel links to the completion page
+        link = lambda: f"/study/{STUDY}/complete" in study_status(client, sid)["panel"]["status"]  # noqa: E731
+        wait_for(link, what="the panel's link to the completion page")  # as the participant's panel shows it
         with ThreadPoolExecutor(4) as pool:  # the completion page polling from several tabs at once
             polls = list(pool.map(lambda _: client.get(f"/study/{STUDY}/status").json(), range(8)))
         assert len({p["completion_code"] for p in polls}) == 1  # one code, however many ask
@@ -141,7 +146,7 @@ def test_a_reload_resumes_the_same_session_and_a_restart_resumes_from_the_checkp
     saved = Checkpoint.load(checkpoint)
     assert saved.learner == {"episodes_run": 2} and saved.cursor == 2
 
-    with studio(tmp_path, 8860, session_hosts="thread") as client:  # reads the in-process world
+    with studio(tmp_path, 8860) as client:
         client.cookies.set("dyad_study", cookie, path=f"/study/{STUDY}")
         r = client.get(f"/study/{STUDY}/session", follow_redirects=False)
         assert r.status_code == 303
@@ -156,7 +161,8 @@ def test_a_reload_resumes_the_same_session_and_a_restart_resumes_from_the_checkp
         assert st["sim_time"] == pytest.approx(before["sim_time"], abs=1e-9)
         for group, q in before["joint_pos"].items():
             np.testing.assert_allclose(st["joint_pos"][group], q, atol=1e-9)
-        np.testing.assert_array_equal(live2.world.get_state().physics, saved.world.physics)
+        # ...every body where the checkpoint has it, as its session host shows them
+        assert_same_bodies(live2.body_positions(), checkpoint_bodies(saved, PROTOCOLS / f"{STUDY}.toml"))
         play_round(client, sid2, token2)
         play_round(client, sid2, token2)
         wait_for(lambda: study_status(client, sid2)["state"] == "finished", what="the end")

@@ -11,9 +11,19 @@ import textwrap
 import time
 
 import httpx
-import numpy as np
 from browser_support import free_port
-from study_path_helpers import EXP, PROTOCOLS, TOKEN, join_and_consent, play_round, studio, study_status, wait_for
+from study_path_helpers import (
+    EXP,
+    PROTOCOLS,
+    TOKEN,
+    assert_same_bodies,
+    checkpoint_bodies,
+    join_and_consent,
+    play_round,
+    studio,
+    study_status,
+    wait_for,
+)
 
 from studies.recording.reader import SessionReader
 from studies.run.checkpoint import Checkpoint
@@ -62,7 +72,7 @@ def test_after_a_crash_the_participant_resumes_from_the_last_checkpoint(tmp_path
     study = st["study"]
     checkpoint = Checkpoint.load(tmp_path / "checkpoints" / f"{study['study']}_P01_s{study['db_session']}.npz")
     assert checkpoint.cursor == 2 and checkpoint.learner == {"episodes_run": 2}  # from the end of round 2
-    with studio(tmp_path, 8990, session_hosts="thread") as client:  # reads the in-process world
+    with studio(tmp_path, 8990) as client:
         client.cookies.set("dyad_study", cookie, path=f"/study/{STUDY}")
         r = client.get(f"/study/{STUDY}/session", follow_redirects=False)
         assert r.status_code == 303
@@ -70,7 +80,8 @@ def test_after_a_crash_the_participant_resumes_from_the_last_checkpoint(tmp_path
         now = wait_for(lambda: (s := study_status(client, sid2))["study"]["waiting_for_participant"] and s, what="it")
         assert now["study"]["episode"] == 3 and now["study"]["learner_state"].startswith("resumed at episode 3")
         live = client.app.state.registry.get(sid2).live
-        np.testing.assert_array_equal(live.world.get_state().physics, checkpoint.world.physics)
+        # the world of the checkpoint: every body where it has it, as the session's host shows them
+        assert_same_bodies(live.body_positions(), checkpoint_bodies(checkpoint, PROTOCOLS / f"{STUDY}.toml"))
         db = client.app.state.registry.records.db
         crashed = db.get_session(study["db_session"])
         assert crashed.status == "recovered"

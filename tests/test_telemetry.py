@@ -178,21 +178,23 @@ def test_a_report_is_stored_once_recorded_and_a_flood_gets_429(studio):
 def test_the_status_counts_a_timed_round_down(tmp_path):
     (tmp_path / "protocols").mkdir()
     (tmp_path / "protocols" / "telemetry_test.toml").write_text(PROTOCOL)
-    # session_hosts: the test reads the in-process viewer's panel
     settings = Settings(experimenter_token=TOKEN, data_dir=tmp_path, protocol_dir=tmp_path / "protocols",
-                        viser_port_start=0, session_hosts="thread")  # fmt: skip
+                        viser_port_start=0)  # fmt: skip
     app = create_app(settings)
     with TestClient(app) as client:
         sid = client.post("/api/sessions", json={"protocol": "telemetry_test", "start": True}, headers=EXP).json()["id"]
-        live = app.state.registry.get(sid).live
+
+        def status():
+            return client.get(f"/api/sessions/{sid}", headers=EXP).json()["status"]
 
         def left():
-            return client.get(f"/api/sessions/{sid}", headers=EXP).json()["status"]["study"]["round_seconds_left"]
+            return status()["study"]["round_seconds_left"]
 
         first = wait_for(lambda: (v := left()) is not None and v < 29.5 and v, what="the countdown")
         later = wait_for(lambda: (v := left()) is not None and v <= first - 1.0 and v, what="a second less")
         assert 0 < later < first <= 30.0
-        wait_for(lambda: "Time left in this round:" in live.viewer._status.content, what="the countdown on the panel")
+        # the participant's panel as its session host shows it
+        wait_for(lambda: "Time left in this round:" in status()["panel"]["status"], what="the countdown on the panel")
         client.post(f"/api/sessions/{sid}/stop", headers=EXP)
 
 
