@@ -220,17 +220,62 @@ def test_a_session_nobody_starts_times_out_and_frees_its_slot(studio, two):
 
 
 # -- the newest drag survives the limit ----------------------------------------------------------------------
+RECORDED = """
+format_version = 1
+name = "flow_recorded"
+version = "1"
+description = "One long Katana round with a still arm: its recording has the inputs the session was given."
+robot = "katana"
+scenario = "katana_pick_place"
+seed = 0
+
+[learner]
+kind = "scripted"
+carry_across_participants = false
+
+[learner.config]
+linger = 60.0
+[[learner.config.waypoints]]
+arm = [0.0, 1.75, -1.75, -1.55, 0.0]
+gripper = [0.3]
+
+[participants]
+kind = "real"
+training = 1
+test = 0
+
+[consent]
+version = "1"
+text = "Test consent."
+
+[instructions]
+text = "Take the robot's wrist."
+
+[[phases]]
+name = "hands"
+role = "training"
+episodes = 1
+exploration = true
+person_present = true
+timeout_s = 120.0
+"""
+
+
 @pytest.fixture(scope="module")
-def in_process(tmp_path_factory):
-    """An app whose sessions are threads of this process, so that the test can read a session's input queue."""
+def recorded(tmp_path_factory):
+    """A studio whose sessions (each in its session host) are study sessions that record the inputs they
+    are given, in the order they apply them (/human_inputs)."""
     from fastapi.testclient import TestClient
 
     from server.app import create_app
     from server.settings import Settings
 
+    data = tmp_path_factory.mktemp("data")
+    (data / "protocols").mkdir()
+    (data / "protocols" / "flow_recorded.toml").write_text(RECORDED)
     settings = Settings(
-        experimenter_token=TOKEN, data_dir=tmp_path_factory.mktemp("data"), viser_port_start=0,
-        session_hosts="thread", connection_messages_per_s=200,
+        experimenter_token=TOKEN, data_dir=data, protocol_dir=data / "protocols", viser_port_start=0,
+        connection_messages_per_s=200,
     )  # fmt: skip
     with TestClient(create_app(settings)) as client:
         yield client
@@ -240,18 +285,42 @@ def targets(n: int) -> list[list[float]]:
     return [[0.3, 0.1 + 0.001 * i, 0.9] for i in range(n)]
 
 
-def last_drag_before_release(queue) -> tuple[float, ...]:
-    from sim.inputs import Drag, Release
+def recorded_session(client):
+    """(registry entry, participant token) of a running study session of the recorded protocol."""
+    r = client.post("/api/sessions", json={"protocol": "flow_recorded", "start": True}, headers=EXP)
+    assert r.status_code == 201, r.text
+    created = r.json()
+    return client.app.state.registry.get(created["id"]), created["participant_token"]
 
-    pending = queue.pending()
-    release = max(i for i, e in enumerate(pending) if isinstance(e, Release))
-    drags = [e for e in pending[:release] if isinstance(e, Drag)]
-    return tuple(drags[-1].target)
+
+def let_go(client, entry) -> None:
+    """Wait until the session has applied the grab, a drag and the release (nothing held, none rejected)."""
+
+    def done() -> bool:
+        st = client.get(f"/api/sessions/{entry.id}", headers=EXP).json()["status"]
+        assert st["inputs"]["rejected"] == 0, st["inputs"]
+        return st["inputs"]["applied"] >= 3 and not st["held"] and st["inputs"]["queued"] == 0
+
+    wait_for(done, 30, "the release to be applied")
 
 
-def test_a_drag_dropped_over_the_limit_still_ends_where_it_last_was_on_the_inputs_websocket(in_process):
-    client = in_process
-    entry, token = client.app.state.registry.create("katana_pick_place")  # not started: its queue holds
+def last_drag_before_release(client, entry) -> tuple[float, ...]:
+    """Stop the session; the target of the last drag its recording has before the release."""
+    from studies.recording.reader import SessionReader
+
+    stopped = client.post(f"/api/sessions/{entry.id}/stop", headers=EXP).json()["status"]
+    with SessionReader(stopped["study"]["mcap"]) as rec:
+        given = [m.data for m in rec.messages(["/human_inputs"])]
+    kinds = [i["kind"] for i in given]
+    release = max(k for k, kind in enumerate(kinds) if kind == "release")
+    drags = [i for i in given[:release] if i["kind"] == "drag"]
+    assert kinds[0] == "grab" and drags, kinds
+    return tuple(drags[-1]["target"])
+
+
+def test_a_drag_dropped_over_the_limit_still_ends_where_it_last_was_on_the_inputs_websocket(recorded):
+    client = recorded
+    entry, token = recorded_session(client)
     wrist = entry.live.body_positions()["katana_link5"]
     url = f"/api/sessions/{entry.id}/inputs/ws?token={token}"
     sent = targets(120)
@@ -263,13 +332,13 @@ def test_a_drag_dropped_over_the_limit_still_ends_where_it_last_was_on_the_input
         replies = [ws.receive_json() for _ in range(len(sent) + 2)]
     assert [r["status"] for r in replies[:1] + replies[-1:]] == [202, 202]  # the grab and the release
     assert any(r["status"] == 429 for r in replies)  # the limit dropped drags
-    assert last_drag_before_release(entry.live.inputs) == tuple(sent[-1])  # the newest one, before the release
-    entry.live.stop()
+    let_go(client, entry)
+    assert last_drag_before_release(client, entry) == tuple(sent[-1])  # the newest one, before the release
 
 
-def test_a_drag_dropped_over_the_limit_still_ends_where_it_last_was_on_the_relay(in_process):
-    client = in_process
-    entry, token = client.app.state.registry.create("katana_pick_place")
+def test_a_drag_dropped_over_the_limit_still_ends_where_it_last_was_on_the_relay(recorded):
+    client = recorded
+    entry, token = recorded_session(client)
     node, index = entry.live.viewer.drag_targets["katana_link5"]
     wrist = entry.live.body_positions()["katana_link5"]
     sent = targets(120)
@@ -293,8 +362,6 @@ def test_a_drag_dropped_over_the_limit_still_ends_where_it_last_was_on_the_relay
             }
         )  # fmt: skip
 
-    from sim.inputs import Release
-
     with client.websocket_connect(f"/s/{entry.id}/ws?token={token}", subprotocols=["viser-v1.1.1"]) as ws:
         ws.receive_bytes()  # the scene: viser has the client
         ws.send_bytes(camera())  # as a browser does first: viser's client events need its camera
@@ -302,8 +369,7 @@ def test_a_drag_dropped_over_the_limit_still_ends_where_it_last_was_on_the_relay
         for target in sent:
             ws.send_bytes(drag("update", target))
         ws.send_bytes(drag("end", sent[-1]))
-        wait_for(lambda: any(isinstance(e, Release) for e in entry.live.inputs.pending()), 30, "the release")
+        let_go(client, entry)
     relays = client.app.state.participant_relays[entry.id]
     assert relays[-1].rate.dropped > 0  # the limit dropped drag updates
-    assert last_drag_before_release(entry.live.inputs) == pytest.approx(tuple(sent[-1]))
-    entry.live.stop()
+    assert last_drag_before_release(client, entry) == pytest.approx(tuple(sent[-1]))
