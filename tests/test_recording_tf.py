@@ -52,3 +52,17 @@ def test_an_empty_message_and_empty_names():
     assert enc.encode(10, (), (), np.zeros((0, 3)), np.zeros((0, 4))) == b""
     pos, quat = np.array([[1.0, 2.0, 3.0]]), np.array([[1.0, 0.0, 0.0, 0.0]])
     assert enc.encode(10, ("",), ("",), pos, quat) == _sdk(10, ("",), ("",), pos, quat)
+
+
+def test_lengths_that_shrink_from_two_varint_bytes_to_one():
+    # transforms of 100-160 bytes with every field present; their zeros take 9-63 bytes off: some cross 128
+    names = tuple("n" * k for k in range(1, 62))
+    parents = ("world",) * len(names)
+    rng = np.random.default_rng(5)
+    enc = FrameTransformsEncoder()
+    for zeros in range(8):
+        pos, quat = rng.normal(size=(len(names), 3)), rng.normal(size=(len(names), 4))
+        vals = np.concatenate((pos, quat), axis=1)
+        vals[:, :zeros] = 0.0
+        pos, quat = vals[:, :3], vals[:, 3:]
+        assert enc.encode(7, names, parents, pos, quat) == _sdk(7, names, parents, pos, quat), zeros
