@@ -43,6 +43,8 @@ GESTURE_PROFILES = ("naive", "knowledgeable", "robot_experienced", "bored_tester
 SPEED = 0.5  # [m/s] of a hand carrying an object
 EYE = np.array([0.081, 0.0, 0.0])  # midway between Dexter's cameras in its tilt body [m]
 AVATAR_EYES = 1.65  # [m] above the avatar's feet
+_PALMS = tuple((side, f"{side}_hand_palm") for side in ("left", "right"))
+_SHOULDERS = tuple((side, f"{side}_wam_link1") for side in ("left", "right"))
 
 
 def _norm(v: np.ndarray) -> float:
@@ -200,15 +202,14 @@ class GestureParticipant:
         p, t, events = self.p, view.time, []
         R = view.body_axes("head_tilt")
         eye, gaze = view.body_position("head_tilt") + R @ EYE, R[:, 0]
-        person = view.body_position("avatar") + [0.0, 0.0, AVATAR_EYES]
-        reaching = any(
-            _norm(view.body_position(f"{side}_hand_palm") - h[0]) >= 0.002 for side, h in self._hands.items()
-        )
+        palms = {side: view.body_position(palm) for side, palm in _PALMS}  # each read once a step
+        reaching = any(_norm(palms[side] - h[0]) >= 0.002 for side, h in self._hands.items())
         if self._fix_dir is None or np.arccos(_unit_clip(gaze @ self._fix_dir)) > 0.03:
             self._fix_dir, self._fix_since = gaze.copy(), t  # the head moves: no fixation yet
         elif t - self._fix_since > 0.3:
             if self._fixation == "person":
                 self._contact_at = t  # it is looking at me (eye contact lasts as long as the look)
+            person = view.body_position("avatar") + [0.0, 0.0, AVATAR_EYES]
             to_person = (person - eye) / _norm(person - eye)
             at_person = np.arccos(_unit_clip(gaze @ to_person)) < 0.4
             target = "person" if at_person else self._read(view, eye, gaze, 0.0)
@@ -229,8 +230,9 @@ class GestureParticipant:
                     )
                     if not reaching:  # an arm on its way out is watched, not the eyes (000 §V-B)
                         events.append((kind, seen, prob))
-        for side in ("left", "right"):
-            palm, shoulder = view.body_position(f"{side}_hand_palm"), view.body_position(f"{side}_wam_link1")
+        for side, shoulder_body in _SHOULDERS:
+            palm = palms[side]
+            shoulder = view.body_position(shoulder_body)
             prev = self._hands.get(side)
             still = prev is not None and _norm(palm - prev[0]) < 0.002
             since = prev[1] if still else t
