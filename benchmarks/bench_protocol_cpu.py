@@ -54,7 +54,53 @@ class _Timed:
         return getattr(self._module, name)
 
 
-def child(protocol: str, seed: int, participants: int | None, out: str) -> dict:
+# --parts: CPU seconds inside these methods (a call inside another of its part counted once). The learner
+# and the people only step no physics and render nothing (the world does); the learner's part holds seed
+# 001's perception, timed on its own as well.
+PARTS = {
+    "learner_s": [("learning.gestures.learner", "GestureLearner", ("begin_episode", "act", "end_episode")),
+                  ("learning.control_basis.learner", "ControlBasisLearner", ("begin_episode", "act", "end_episode"))],
+    "of_which_perception_001_s": [("learning.control_basis.perception", "Perception", ("perceive",))],
+    "recording_s": [("studies.run.session_log", "SessionLog", ("scene", "tick", "inputs", "decision", "event"))],
+    "people_s": [("studies.participants.gesture_participants", "GestureParticipant", ("poll",)),
+                 ("studies.participants.gesture_participants", "NaivePerson", ("poll",)),
+                 ("studies.participants.helper", "Helper", ("poll",)),
+                 ("studies.participants.dexter_teacher", "DexterTeacher", ("poll",))],
+}  # fmt: skip
+
+
+def _time_parts() -> dict[str, float]:
+    import importlib
+
+    seconds = dict.fromkeys(PARTS, 0.0)
+    for part, targets in PARTS.items():
+        depth = [0]
+        for module, cls, methods in targets:
+            try:
+                owner = getattr(importlib.import_module(module), cls)
+            except (ImportError, AttributeError):
+                continue
+            for name in methods:
+                setattr(owner, name, _timed_method(getattr(owner, name), part, seconds, depth))
+    return seconds
+
+
+def _timed_method(fn, part: str, seconds: dict[str, float], depth: list[int]):
+    def call(*args, **kwargs):
+        if depth[0]:
+            return fn(*args, **kwargs)
+        depth[0] += 1
+        t = time.process_time()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            seconds[part] += time.process_time() - t
+            depth[0] -= 1
+
+    return call
+
+
+def child(protocol: str, seed: int, participants: int | None, out: str, parts: bool = False) -> dict:
     from sim.gl import use_egl
 
     use_egl()
@@ -76,9 +122,11 @@ def child(protocol: str, seed: int, participants: int | None, out: str) -> dict:
             renders["frames"] += len(self.cameras)
 
     sim.cameras.CameraRig.render = timed_render
+    timed_parts = _time_parts() if parts else {}
     t = time.process_time()
     run_protocol(protocol, seed, out, participants=participants, progress=False)
     return {
+        **{k: round(v, 2) for k, v in timed_parts.items()},
         "run_cpu_s_in_child": round(time.process_time() - t, 2),
         "physics_s": round(physics.seconds, 2),
         "physics_substeps": physics.steps,
@@ -93,16 +141,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--participants", type=int, default=None)
     parser.add_argument("--out", type=Path, default=None, help="keep the run here (default: a temporary folder)")
+    parser.add_argument(
+        "--parts", action="store_true", help="also time the learner, seed 001's perception, recording, people"
+    )
     parser.add_argument("--child", metavar="OUT", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
-        print(json.dumps(child(args.protocol, args.seed, args.participants, args.child)))
+        print(json.dumps(child(args.protocol, args.seed, args.participants, args.child, args.parts)))
         return 0
     with tempfile.TemporaryDirectory() as tmp:
         out = str(args.out or tmp)
         cmd = [sys.executable, __file__, args.protocol, "--seed", str(args.seed), "--child", out]
         if args.participants is not None:
             cmd += ["--participants", str(args.participants)]
+        if args.parts:
+            cmd.append("--parts")
         before, wall = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
         env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}  # this checkout's code, wherever run from
         done = subprocess.run(cmd, capture_output=True, text=True, env=env)
@@ -128,6 +181,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{row['physics_s']:.1f} s ({row['physics_substeps']} substeps) + renders {row['render_s']:.1f} s "
         f"({row['camera_frames']} camera frames); {cpu / floor if floor else float('nan'):.2f} x the floor"
     )
+    if args.parts:
+        print("  " + ", ".join(f"{k.removesuffix('_s').replace('_', ' ')} {row[k]:.1f} s" for k in PARTS))
     return 0
 
 
