@@ -26,13 +26,13 @@ PHASES = {
     "stage3_train": 30,
     "stage3_test": 10,
 }
-# Whole blocks (of eight in stage2_train, four elsewhere) where the placement is blocked (a cut mid-block is
-# no longer half beyond reach), and stage 2's learning with p5 long enough to reach the refined states'
-# values (16 trials left seed 1 grasping at balls beyond reach in the test).
+# Whole blocks of four where the placement is blocked (a cut mid-block is no longer half beyond reach), and
+# stage 2's learning with p5 long enough to reach the refined states' values (16 trials left seed 1 grasping
+# at balls beyond reach in the test).
 SHORT = {"stage1_train": 14, "stage1_test": 2, "stage2_train": 24, "stage2_test": 4, "stage3_explore": 12,
          "stage3_train": 8, "stage3_test": 4}  # fmt: skip
 SEEDS = (1, 2, 3, 4)
-BINS = (0.99, 1.12, 1.25)  # stage 2's x bins: within far | within near | beyond near | beyond far
+BINS = (0.99, 1.12, 1.25)  # stage2_before_p5's x bins: within far | within near | beyond near | beyond far
 
 
 def test_the_protocol_keeps_001s_stages_and_numbers():
@@ -52,18 +52,14 @@ def test_the_protocol_keeps_001s_stages_and_numbers():
     for b in range(2):  # each whole block of four: within far/near, beyond near/far once each
         assert sorted(np.digitize(xs[4 * b : 4 * b + 4], BINS)) == [0, 1, 2, 3], b
     assert xs[xs < 1.12].max() >= 0.99 and xs[xs > 1.12].min() <= 1.25  # balls near the limit on both sides
-    for name, n in (("stage2_train", 8), ("stage2_test", 4), ("stage3_explore", 4), ("stage3_train", 4),
-                    ("stage3_test", 4)):  # fmt: skip
+    for name in ("stage2_train", "stage2_test", "stage3_explore", "stage3_train", "stage3_test"):
         xs = np.array([ep.placements[0].x for ep in by_phase[name]])
         ys = np.array([ep.placements[0].y for ep in by_phase[name]])
         assert ((xs <= 1.08) | (xs >= 1.16)).all()  # within or beyond, never in the teacher's gap
-        for b in range(len(xs) // n):  # every whole block: within/beyond x left/right once each (and in
-            block = slice(n * b, n * b + n)  # stage2_train, blocks of eight, far and near each once of those)
-            cells = {
-                (int(np.digitize(x, BINS)) if n == 8 else bool(x > 1.12), bool(y > 0))
-                for x, y in zip(xs[block], ys[block], strict=True)
-            }
-            assert len(cells) == n, (name, b)
+        for b in range(len(xs) // 4):  # every whole block of four: within/beyond x left/right once each
+            block = slice(4 * b, 4 * b + 4)
+            cells = {(bool(x > 1.12), bool(y > 0)) for x, y in zip(xs[block], ys[block], strict=True)}
+            assert len(cells) == 4, (name, b)
     assert not any(ep.person_present for ph in ("stage1_train", "stage2_train") for ep in by_phase[ph])
     assert all(ep.person_present for ep in by_phase["stage3_train"])
     assert by_phase["stage3_explore"][0].params["epsilon"] == 0.5
