@@ -167,6 +167,30 @@ def reach_touches(summary: dict[str, Any]) -> tuple[int, int]:
     return attempts, touched
 
 
+def boundary_gap(protocol: Protocol, seed: int) -> tuple[float, float]:
+    """The placements alone (no physics): x [m] of the nearest ball within reach and of the nearest beyond
+    (the teacher's gap at 1.12 m) in stage 2's first ten trials, the ones Algorithm 1's data set D starts
+    from; a max-margin split of D's x lies about midway."""
+    from studies.protocols.schedule import compile_schedule
+
+    (person,) = compile_schedule(protocol, seed).participants
+    xs = np.array([ep.placements[0].x for ep in person.episodes if ep.phase == "stage2_before_p5"])
+    return float(xs[xs < 1.12].max()), float(xs[xs > 1.12].min())
+
+
+def _print_gaps(protocol: Protocol, seeds: list[int]) -> None:
+    from sim.reach import reach_limit
+
+    reach = round(reach_limit("left"), 3)
+    gaps = np.array([boundary_gap(protocol, s) for s in seeds])
+    columns = {"nearest within": gaps[:, 0], "nearest beyond": gaps[:, 1], "midpoint": gaps.mean(axis=1)}
+    print(f"{protocol.source}, seeds {seeds[0]}-{seeds[-1]}: min / 5 % / median / 95 % / max [m]")
+    for name, v in columns.items():
+        print(f"  {name:15s} " + " / ".join(f"{q:.3f}" for q in np.percentile(v, [0, 5, 50, 95, 100])))
+    far = [s for s, m in zip(seeds, columns["midpoint"], strict=True) if abs(m - reach) >= 0.05]
+    print(f"  midpoint 0.05 m or more from the reach limit ({reach} m) on seeds {far or 'none'}")
+
+
 def why(claim: str, summary: dict[str, Any]) -> str:
     """The values behind a failed claim, in words (studies.results.claim_table's hook)."""
     if claim.startswith("stage1"):
@@ -204,7 +228,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--figures", type=Path, default=Path("docs/figures"))
     parser.add_argument("--no-run", action="store_true", help="only check and plot runs already there")
+    parser.add_argument("--gaps", metavar="A-B", help="no run: stage 2's first placements' gap on these seeds")
+    parser.add_argument("--protocol", type=Path, help="with --gaps: this protocol file (default: declarative)")
     args = parser.parse_args(argv)
+    if args.gaps:
+        from studies.protocols.protocol import load_named, load_protocol
+        from studies.run.sweep import parse_seeds
+
+        protocol = load_protocol(args.protocol) if args.protocol else load_named("declarative")
+        _print_gaps(protocol, parse_seeds(args.gaps))
+        return 0
     dirs = {s: args.out / f"seed{s}" for s in args.seeds}
     walls: dict[int, float] = {}
     if not args.no_run:
