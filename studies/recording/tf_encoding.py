@@ -48,7 +48,7 @@ class _Layout:
     template: np.ndarray  # uint8: the whole message with every field present, zeros where a tick's bytes go
     ts_idx: np.ndarray  # (N, L) offsets of each transform's timestamp bytes
     val_idx: np.ndarray  # (N * 7 * 8,) offsets of the doubles' bytes, row-major over (N, 7)
-    field_at: np.ndarray  # (N, 7) offset of each double's tag: its field is these 9 bytes
+    field_bytes: np.ndarray  # (N, 7, 9) offsets of each double's field: its tag and its 8 bytes
     sub_len_at: np.ndarray  # (N, 2) offsets of the translation's and rotation's lengths (one byte: <= 36)
     rec_len: np.ndarray  # (N,) each transform's length with every field present
     one_byte: np.ndarray  # rows whose length is one varint byte: that byte's offset is len_at[one_byte]
@@ -91,7 +91,7 @@ def _layout(names: tuple[str, ...], parents: tuple[str, ...], ts_len: int) -> _L
         template=np.frombuffer(bytes(msg), np.uint8).copy(),
         ts_idx=np.array(ts_idx, np.intp).reshape(len(names), ts_len),
         val_idx=(field.reshape(-1, 1) + np.arange(1, 9)).ravel(),
-        field_at=field,
+        field_bytes=field[:, :, None] + np.arange(9),
         sub_len_at=np.array(sub_len_at, dtype=np.intp).reshape(-1, 2),
         rec_len=np.array(rec_len, dtype=np.intp),
         one_byte=np.flatnonzero(sizes == 1),
@@ -100,7 +100,9 @@ def _layout(names: tuple[str, ...], parents: tuple[str, ...], ts_len: int) -> _L
     )
 
 
-_NINE = np.arange(9)
+# the doubles' fields in the translation (x, y, z), in the rotation (x, y, z, w) and in the transform
+_COUNTS = np.array([[1, 0, 1]] * 3 + [[0, 1, 1]] * 4, dtype=np.intp)
+_SUB_LENGTHS = np.array([9 * 3, 9 * 4], dtype=np.intp)  # with every field present
 
 
 class FrameTransformsEncoder:
@@ -132,10 +134,10 @@ class FrameTransformsEncoder:
             return buf.tobytes()
         # proto3 leaves the zero doubles out: drop their fields, shorten the lengths around them
         keep = np.ones(len(buf), bool)
-        keep[(lay.field_at[zero].reshape(-1, 1) + _NINE).ravel()] = False
-        buf[lay.sub_len_at[:, 0]] = 9 * (3 - zero[:, :3].sum(axis=1))
-        buf[lay.sub_len_at[:, 1]] = 9 * (4 - zero[:, 3:].sum(axis=1))
-        size = lay.rec_len - 9 * zero.sum(axis=1)
+        keep[lay.field_bytes[zero]] = False
+        dropped = 9 * (zero.view(np.uint8) @ _COUNTS)  # bytes out of the translation, the rotation, the transform
+        buf[lay.sub_len_at] = _SUB_LENGTHS - dropped[:, :2]
+        size = lay.rec_len - dropped[:, 2]
         buf[lay.len_at[lay.one_byte]] = size[lay.one_byte]
         if len(lay.two_bytes):
             n, at = size[lay.two_bytes], lay.len_at[lay.two_bytes]
