@@ -54,7 +54,11 @@ class SessionLog:
         self._joint_prefix = (
             json.dumps({"robot": self._robot, "names": names}, separators=(",", ":"))[:-1] + ',"position":['
         ).encode()
-        self._command_key, self._command_text = None, b""
+        # Each group's servo targets change when the learner moves that group (the head tracks while the arms
+        # rest): their text is kept per group, from the last message where they were the same.
+        ends = np.cumsum([len(g.actuators) for g in world.index.groups.values()])
+        self._ctrl_groups = [(int(a), int(b)) for a, b in zip(np.r_[0, ends[:-1]], ends, strict=True) if b > a]
+        self._command_texts: list[tuple[bytes, str]] = [(b"", "")] * len(self._ctrl_groups)
         # Every episode restarts the world's clock; the recording's timeline is the session's, so each
         # episode is written at `offset` + its simulated time.
         self.offset = 0.0
@@ -80,16 +84,17 @@ class SessionLog:
             # a sum is finite only if every term is (an overflow of finite terms takes the general path)
             if np.isfinite(position.sum() + velocity.sum() + command.sum()):
                 # Fixed shape: the JSON is a prefix and three number lists, no json.dumps (repr of a float
-                # is valid JSON and round-trips exactly). The command changes when the learner's does:
-                # its text is kept from the last message.
-                key = command.tobytes()
-                if key != self._command_key:
-                    text = b'],"command":[' + ",".join(map(repr, command.tolist())).encode() + b"]}"
-                    self._command_key, self._command_text = key, text
+                # is valid JSON and round-trips exactly).
+                texts = self._command_texts
+                for k, (a, b) in enumerate(self._ctrl_groups):
+                    key = command[a:b].tobytes()
+                    if texts[k][0] != key:
+                        texts[k] = (key, ",".join(map(repr, command[a:b].tolist())))
+                text = b'],"command":[' + ",".join([txt for _, txt in texts]).encode() + b"]}"
                 body = b'],"velocity":['.join(
                     (",".join(map(repr, position.tolist())).encode(), ",".join(map(repr, velocity.tolist())).encode())
                 )
-                self.recorder.write_json_bytes(TOPIC_JOINT_STATES, t, self._joint_prefix + body + self._command_text)
+                self.recorder.write_json_bytes(TOPIC_JOINT_STATES, t, self._joint_prefix + body + text)
             else:  # never reached by a sane world; keep the message valid JSON (NaN becomes an error there)
                 self.recorder.write_json(
                     TOPIC_JOINT_STATES,
