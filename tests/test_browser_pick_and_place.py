@@ -32,7 +32,7 @@ from browser_support import (
 )
 
 from server.viewer.relay import viser_message
-from server.viewer.scene_viewer import CameraView
+from server.viewer.scene_description import CameraView
 
 SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshots" / "live_pick_and_place.png"
 VIEWPORT = {"width": 1000, "height": 650}

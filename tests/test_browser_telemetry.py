@@ -20,7 +20,7 @@ import pytest
 from browser_support import BROWSER_MARKS, create_session, drag, launch_browser, open_viewer, project, serve_studio
 from waiting import wait_for
 
-from server.viewer.scene_viewer import CAMERAS
+from server.viewer.scene_description import CAMERAS
 
 SHOTS = Path(__file__).resolve().parent.parent / "docs" / "screenshots"
 VIEWPORT = {"width": 1000, "height": 650}

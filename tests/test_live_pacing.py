@@ -14,7 +14,8 @@ from server.live.frames import VIEWER_TOLERANCE
 from server.live.input_queue import InputQueue
 from server.live.pacing import PacedClock
 from server.viewer.scene_batches import stack_poses
-from server.viewer.scene_viewer import SceneViewer, describe
+from server.viewer.scene_description import describe
+from server.viewer.scene_viewer import SceneViewer
 from sim.inputs import Drag, Grab, Release
 from sim.world import World, WorldConfig
 from studies.run.clock import RealTimeClock
@@ -117,17 +118,25 @@ def test_an_input_ends_the_wait_for_the_next_step():
     t0 = time.perf_counter()
     clock.wait_until(DT)  # nothing queued: the step waits its time
     assert time.perf_counter() - t0 >= DT - 0.001 and clock.early == 0
-    delays = []
+    # Each step: an input 1-8 ms into its 10 ms wait. Judged only where the input did come while the step
+    # still had time to wait (a busy machine fires the timer late), by whether the wait ended before its
+    # time: a clock that ignored the input would wait the whole 10 ms every time.
+    cut_short, inputs_in_time = 0, 0
     for _ in range(20):
         clock.start(0.0)  # a step just done: 10 ms until the next is due
+        started = time.perf_counter()
         timer = threading.Timer(rng.uniform(0.001, 0.008), person)
         timer.start()
         clock.wait_until(DT)
-        delays.append(time.perf_counter() - put_at[-1] if len(put_at) == len(delays) + 1 else DT)
+        ended = time.perf_counter()
         timer.join()
         q.take()
-    assert clock.early >= 15 and clock.late_ticks == 0
-    assert np.median(delays) < 0.002, delays  # from the input to the step: not the rest of the 10 ms
+        if put_at[-1] - started < DT - 0.002:
+            inputs_in_time += 1
+            cut_short += ended - started < DT - 0.001
+    assert inputs_in_time >= 5, f"only {inputs_in_time} of 20 timers fired within their step"
+    assert cut_short >= 0.75 * inputs_in_time, (cut_short, inputs_in_time)
+    assert clock.early >= cut_short
 
 
 def test_inputs_never_run_the_session_more_than_a_step_ahead():

@@ -39,7 +39,8 @@ def _session_of(viewer: str) -> tuple[str, str]:
 def _can_drag_target() -> tuple[str, int]:
     """The scene node and instance the viewer lets a participant drag the can by (the same for the same
     scenario: a viewer of this process's own world, closed again)."""
-    from server.viewer.scene_viewer import SceneViewer, describe
+    from server.viewer.scene_description import describe
+    from server.viewer.scene_viewer import SceneViewer
     from sim.world import World, WorldConfig
 
     world = World(WorldConfig(render_cameras=False))

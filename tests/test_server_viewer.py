@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from server.viewer.scene_batches import BatchPoser, batch_geoms, quat_multiply, quat_rotate, stack_poses
-from server.viewer.scene_viewer import SceneViewer, describe
+from server.viewer.scene_description import describe
+from server.viewer.scene_viewer import SceneViewer
 from sim.inputs import Drag, Grab, Presence, Release, ShowCard
 from sim.scenarios import SCENARIOS
 from sim.world import World, WorldConfig

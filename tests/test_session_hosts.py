@@ -14,7 +14,7 @@ from study_path_helpers import EXP, join_and_consent, play_round, studio, study_
 
 from server.hosts.messages import Control, HostSpec
 from server.live.registry import SessionRegistry
-from server.viewer.scene_viewer import CAMERAS
+from server.viewer.scene_description import CAMERAS
 from studies.recording.reader import SessionReader
 
 STUDY = "study_path"

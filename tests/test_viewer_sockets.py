@@ -159,7 +159,8 @@ def test_no_socket_but_the_apps_serves_a_session_without_the_key(studio):
 # -- the key on one viewer (and viser's server start it wraps) -------------------------------------------
 @pytest.fixture(scope="module")
 def keyed_viewer():
-    from server.viewer.scene_viewer import SceneViewer, describe
+    from server.viewer.scene_description import describe
+    from server.viewer.scene_viewer import SceneViewer
     from sim.world import World, WorldConfig
 
     world = World(WorldConfig(render_cameras=False))

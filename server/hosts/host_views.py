@@ -22,15 +22,13 @@ def panel(viewer) -> dict[str, Any] | None:
     viewer has closed."""
     if viewer is None:
         return None
-    status = getattr(viewer, "_status", None)  # SceneViewer keeps its panel's markdown handle to itself
     shown = sorted(role for role, control in viewer.controls.items() if getattr(control, "visible", True))
-    return {"status": str(getattr(status, "content", "")), "shown": shown}
+    return {"status": viewer.status_text, "shown": shown}
 
 
 def learner_summary(live) -> dict[str, Any] | None:
     """The running learner's {"name", **summary()}; None before the session has made its learner."""
-    session = getattr(live, "_session", None)  # the studies Session the live session runs
-    learner = getattr(session, "learner", None)
+    learner = live.learner
     if learner is None:
         return None
     summary = getattr(learner, "summary", None)
@@ -38,7 +36,7 @@ def learner_summary(live) -> dict[str, Any] | None:
 
 
 def instructions(viewer) -> str:
-    return str(getattr(viewer, "_instructions", "")) if viewer is not None else ""
+    return viewer.instructions if viewer is not None else ""
 
 
 def control_ids(viewer) -> dict[str, str]:

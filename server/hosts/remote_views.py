@@ -16,7 +16,7 @@ from typing import Any
 
 @dataclass(frozen=True)
 class RemoteViewer:
-    scene: Any  # server.viewer.scene_viewer.SceneDescription: what the viewer draws, its initial camera
+    scene: Any  # server.viewer.scene_description.SceneDescription: what the viewer draws, its initial camera
     _clients: Callable[[], int]
     drag_targets: dict[str, tuple[str, int]] = field(default_factory=dict)  # body -> (scene node, instance)
     instructions: str = ""  # the panel's instructions, as the participant reads them

@@ -192,6 +192,12 @@ class LiveSession:
         """It steps (or may step) a world in real time: what the limit on live sessions counts."""
         return self.state in ("opening", "ready", "running", "paused")
 
+    @property
+    def learner(self):
+        """The learner of the session being run (None before the session thread has made it)."""
+        session = self._session
+        return None if session is None else session.learner
+
     def status(self) -> dict[str, Any]:
         q, viewer = self.inputs, self.viewer
         return {
@@ -245,7 +251,8 @@ class LiveSession:
             self._teardown()
 
     def _setup(self) -> None:
-        from server.viewer.scene_viewer import SceneViewer, describe
+        from server.viewer.scene_description import describe
+        from server.viewer.scene_viewer import SceneViewer
 
         self.world = self._world_factory()
         self.rules = self.world.rules

@@ -13,7 +13,8 @@ from __future__ import annotations
 import threading
 import time
 
-from server.viewer.scene_viewer import CAMERAS, SceneDescription, SceneViewer
+from server.viewer.scene_description import CAMERAS, SceneDescription
+from server.viewer.scene_viewer import SceneViewer
 from studies.review.timeline_index import TimelineIndex
 
 FRAME_S = 1 / 20  # the player's tick (the recording's /tf rate) [s]

@@ -27,7 +27,8 @@ import numpy as np
 from server.live.input_queue import LETTING_GO  # pass even before a round starts, as the queue keeps them
 from server.viewer.drag_plane import along_table
 from server.viewer.scene_batches import BatchPoser, GeomBatch, PoseTolerance, batch_geoms, stack_poses
-from sim.geometry import GeomSpec, Pose
+from server.viewer.scene_description import SceneDescription
+from sim.geometry import Pose
 from sim.inputs import Drag, Grab, HideCard, HumanInput, Presence, Press, Release, ShowCard
 
 HIDDEN_BELOW = -5.0  # [m]: bodies parked lower than this are not drawn
@@ -38,61 +39,11 @@ EARLY_INPUT_NOTICE = (
 )
 
 
-@dataclass(frozen=True)
-class CameraView:
-    """The viewer's initial camera, in world coordinates; fov is vertical [rad] (as viser's)."""
-
-    position: tuple[float, float, float]
-    look_at: tuple[float, float, float]
-    fov: float = 0.9
-    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
-
-
-# From the participant's side of the table, a little to the robot's right, so the avatar (the person
-# themselves, across the table) does not block the view.
-CAMERAS = {
-    "katana": CameraView(position=(1.2, -1.43, 1.61), look_at=(0.44, 0.2, 0.86), fov=0.9),
-    "dexter": CameraView(position=(2.95, -1.75, 2.3), look_at=(0.75, 0.05, 1.3), fov=0.9),
-}
-
-
-@dataclass(frozen=True)
-class SceneDescription:
-    """What the viewer needs of a world, read once at construction."""
-
-    robot: str
-    geoms: tuple[GeomSpec, ...]
-    static_bodies: frozenset[str]  # welded to the world: sent once
-    grabbable: frozenset[str]  # robot links and free objects a person may take hold of
-    buttons: tuple[str, ...]
-    present: bool  # the person's presence at the start
-    camera: CameraView
-    poses: tuple[Pose, ...]  # every body with geoms, at the start
-
-
 @dataclass
 class _Node:
     handle: object  # viser BatchedMeshHandle
     poser: BatchPoser
     hidden: np.ndarray  # per instance: drawn at scale 0
-
-
-def describe(world) -> SceneDescription:
-    """The SceneDescription of a reset `sim.world.World` (call from the thread that owns it)."""
-    from sim.input_rules import BUTTONS
-
-    static = world.static_bodies()
-    robot = world.robot
-    return SceneDescription(
-        robot=robot,
-        geoms=tuple(world.geometry()),
-        static_bodies=frozenset(static),
-        grabbable=frozenset(world.grabbable()) - static,
-        buttons=BUTTONS[robot],
-        present=bool(world.person_present),
-        camera=CAMERAS[robot],
-        poses=tuple(world.poses()),
-    )
 
 
 class SceneViewer:
@@ -351,6 +302,16 @@ class SceneViewer:
         with self._lock:
             if self._status.content != text:
                 self._status.content = text
+
+    @property
+    def status_text(self) -> str:
+        """The status panel's markdown, as the participant sees it."""
+        return str(self._status.content)
+
+    @property
+    def instructions(self) -> str:
+        """The protocol's instructions, shown in the panel's folder of that name ("" when none)."""
+        return self._instructions
 
     # -- interaction ----------------------------------------------------------------------------------
     def _on_drag(self, event, bodies: list[str], along_table: bool = False) -> None:
