@@ -136,7 +136,10 @@ def assert_on_time(base, other, flood, replies_or_close) -> None:
     steps, late, health = watch_other(base, other, flood)
     flood.join()
     assert replies_or_close, "the flood got no answer"
-    assert late <= late0 + max(5, 0.03 * steps), (
+    # No more late than the same window before, give or take a count's noise on a loaded machine (three
+    # standard deviations of a Poisson count, 29 before gave 40 during beside other work) and 3 % of steps
+    slack = 3 * (late0 * steps / max(steps0, 1)) ** 0.5 + max(5, 0.03 * steps)
+    assert late <= late0 * steps / max(steps0, 1) + slack, (
         f"{late} late of {steps} steps in the flood, {late0} of {steps0} before"
     )
     assert statistics.median(health) < 0.1 and max(health) < 2.0, f"health answered in {sorted(health)[-5:]} s"
