@@ -150,8 +150,10 @@ def test_the_participant_brings_an_unreachable_ball_within_the_robots_reach(stud
     # actions run long: which, depends on where the person let go (a loaded run: the clock, at its 7th
     # action). What the person's help must bring about is the touch checked below.
     assert trial.outcome in ("grasped", "action_budget", "timeout"), trial.outcome
-    assert trial.data["actions"][:2] == ["search_track", "reach"]
-    assert trial.data["other_area"] > 0.01  # the person across the table is in the robot's view
+    if trial.outcome != "timeout":  # the learner ended it: its account of the trial is in the row
+        assert trial.data["actions"][:2] == ["search_track", "reach"]
+        assert trial.data["other_area"] > 0.01  # the person across the table is in the robot's view
+    # (a trial the clock ended has no learner account in its row; its decisions are in the recording)
 
     # The recording has the person's hand on the ball and the learner's decisions.
     with SessionReader(study["mcap"]) as rec:
