@@ -27,7 +27,6 @@ from sim.geometry import GeomSpec, Pose
 from studies.recording import channels as ch
 from studies.recording.errors import RecordingError
 from studies.recording.frame_tree import ParentFrames
-from studies.recording.tf_encoding import FrameTransformsEncoder
 from studies.storage.private_files import private_file
 
 # Seconds of wall time between automatic flushes: bounds what a SIGKILL can lose to about this much.
@@ -169,12 +168,7 @@ class SessionRecorder:
         self._closed = False
         self._count = 0
         self._last_flush = time.monotonic()
-        # /tf's messages are encoded here (tf_encoding: the SDK's bytes, without a Python object a body)
-        # and logged raw on a channel with the SDK's own schema, as FrameTransformsChannel would write.
-        self._tf = foxglove.Channel(
-            ch.TOPIC_TF, schema=fm.FrameTransforms.get_schema(), message_encoding="protobuf", context=context
-        )
-        self._tf_bytes = FrameTransformsEncoder()
+        self._tf = fc.FrameTransformsChannel(ch.TOPIC_TF, context=context)
         self._frames = ParentFrames()  # world poses -> poses in parent frames
         self._scene = fc.SceneUpdateChannel(ch.TOPIC_SCENE, context=context)
         self._log = fc.LogChannel(ch.TOPIC_LOG, context=context)
@@ -242,7 +236,18 @@ class SessionRecorder:
         quat = np.array(quat, dtype=float).reshape(-1, 4)
         tree = self._frames.parents_of(names, parents)
         rel_pos, rel_quat = self._frames.relative(names, pos, quat, tree)
-        self._tf.log(self._tf_bytes.encode(ns, names, tree, rel_pos, rel_quat), log_time=ns)
+        stamp = _stamp(ns)
+        transforms = [
+            fm.FrameTransform(
+                timestamp=stamp,
+                parent_frame_id=parent,
+                child_frame_id=name,
+                translation=fm.Vector3(x=p[0], y=p[1], z=p[2]),
+                rotation=fm.Quaternion(x=q[1], y=q[2], z=q[3], w=q[0]),
+            )
+            for name, parent, p, q in zip(names, tree, rel_pos.tolist(), rel_quat.tolist(), strict=True)
+        ]
+        self._tf.log(fm.FrameTransforms(transforms=transforms), log_time=ns)
         self._wrote()
 
     def write_scene(self, t: float, geoms: list[GeomSpec]) -> None:
