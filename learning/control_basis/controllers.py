@@ -182,6 +182,9 @@ class Controller(ABC):
         """∂(feedback)/∂q of the effector; the identity for configuration-space objectives."""
         return np.eye(len(ctx.frame.joint_pos[self.effector]))
 
+    def _pinv(self, J: np.ndarray) -> np.ndarray:
+        return damped_pinv(J, self.damping)
+
     def step(self, ctx: Any) -> tuple[np.ndarray, np.ndarray] | None:
         """Update the predicate; the velocity command dq and Jacobian J, or None when idle or without stimulus."""
         if not self.running:
@@ -194,7 +197,7 @@ class Controller(ABC):
         if self.damping == 0.0 and type(self).jacobian is Controller.jacobian:
             dq = self.gain * e  # J = I: pinv(I) is I exactly, and SVD-ing it was a third of the arm's time
         else:
-            dq = self.gain * damped_pinv(J, self.damping) @ e
+            dq = self.gain * self._pinv(J) @ e
         if self.max_speed is not None:
             dq = dq * min(1.0, self.max_speed / max(float(np.abs(dq).max()), 1e-12))
         return dq, J
@@ -299,6 +302,7 @@ class ImageTrackController(Controller):
 
     def __init__(self, detector: QuiescenceDetector, gain: float = 3.0):
         super().__init__("track", "head", detector, gain)
+        self._J_pinv: np.ndarray | None = None
 
     def error(self, ctx):
         xy = None if ctx.percept is None else ctx.percept.target_image
@@ -306,6 +310,13 @@ class ImageTrackController(Controller):
 
     def jacobian(self, ctx):
         return self.JACOBIAN
+
+    def _pinv(self, J: np.ndarray) -> np.ndarray:
+        # J is the constant diag(1, -1): its pseudo-inverse once, the same bits as an SVD a step (which was
+        # 11 of the tracker's 14 us a step)
+        if self._J_pinv is None:
+            self._J_pinv = damped_pinv(self.JACOBIAN, self.damping)
+        return self._J_pinv
 
 
 class ForceController(Controller):

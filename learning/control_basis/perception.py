@@ -10,6 +10,7 @@ inside the foreground, so a hand touching it does not merge the two.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -62,8 +63,17 @@ FEATURE_NAMES = (*(f"obj_{k}" for k in BLOB), *(f"other_{k}" for k in BLOB), "n_
 
 
 def fingertip_responses(fingertip_force: dict[str, np.ndarray]) -> dict[str, float]:
-    """|f| [N] of each 6-axis load cell (missing tips read 0)."""
-    return {t: float(np.linalg.norm(np.asarray(fingertip_force.get(t, np.zeros(3)))[:3])) for t in TIPS}
+    """|f| [N] of each 6-axis load cell (missing tips read 0). sqrt(f·f) is what np.linalg.norm computes
+    for a vector, the same bits, without its per-call overhead (it ran 6 times a control step)."""
+    out = {}
+    for t in TIPS:
+        f = fingertip_force.get(t)
+        v = _NO_FORCE if f is None else np.asarray(f, float)[:3]
+        out[t] = math.sqrt(float(v.dot(v)))
+    return out
+
+
+_NO_FORCE = np.zeros(3)
 
 
 @dataclass(frozen=True)
