@@ -12,11 +12,10 @@ import pytest
 
 from studies.errors import ProtocolError, StudiesError
 from studies.participants.profiles import PROFILES
+from studies.protocols.participant_spec import ProfileWeight
+from studies.protocols.placement_spec import Placement, PlacementComponent
 from studies.protocols.protocol import (
     PROTOCOLS_DIR,
-    Placement,
-    PlacementComponent,
-    ProfileWeight,
     Protocol,
     list_protocols,
     load_named,

@@ -50,7 +50,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import math
 import re
 import tomllib
 from collections.abc import Mapping
@@ -60,18 +59,16 @@ from pathlib import Path
 from typing import Any
 
 from studies.errors import ProtocolError
+from studies.protocols.participant_spec import PLAN_KEYS, ParticipantPlan, parse_participants
+from studies.protocols.placement_spec import Placement, parse_placement
 from studies.protocols.questionnaire_spec import parse_questionnaires
 from studies.protocols.study_spec import STUDY_KEYS, StudySpec, parse_study
-from studies.protocols.table import REQUIRED, Table
+from studies.protocols.table import Table, unique_strings
 from studies.protocols.world_spec import WORLD_KEYS, WorldSpec, parse_world
 from studies.questionnaires.items import Questionnaire
 
 FORMAT_VERSIONS = (1, 2)  # 2 adds the optional [world] section
-PARTICIPANT_KINDS = ("simulated", "real")
-PARTICIPANT_ROLES = ("training", "test")
 PHASE_ROLES = ("training", "test", "all")
-COUNTERBALANCE = ("latin_square", "random", "none")
-DISTRIBUTIONS = ("uniform", "fixed", "mixture")
 PROTOCOLS_DIR = Path(__file__).parent  # the protocol files lie beside the code that reads them
 NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*")
 
@@ -86,31 +83,6 @@ class LearnerSpec:
 
 
 @dataclass(frozen=True)
-class ProfileWeight:
-    """A simulated-participant profile and its relative weight in the draw."""
-
-    name: str
-    weight: float
-
-
-@dataclass(frozen=True)
-class ParticipantPlan:
-    """How many participants of each role, their conditions and how conditions are assigned."""
-
-    kind: str
-    training: int
-    test: int
-    groups: tuple[str, ...] = ()
-    counterbalance: str = "none"
-    counterbalance_phases: bool = False
-    profiles: tuple[ProfileWeight, ...] = ()
-
-    @property
-    def count(self) -> int:
-        return self.training + self.test
-
-
-@dataclass(frozen=True)
 class Consent:
     version: str
     text: str
@@ -119,44 +91,6 @@ class Consent:
     def text_hash(self) -> str:
         """sha256 of the consent text as shown, for the consent record."""
         return hashlib.sha256(self.text.encode("utf-8")).hexdigest()
-
-
-@dataclass(frozen=True)
-class PlacementComponent:
-    """A uniform box or a fixed pose; each axis is (low, high), with low == high for a fixed value."""
-
-    distribution: str  # "uniform" | "fixed"
-    x: tuple[float, float]  # [m]
-    y: tuple[float, float]  # [m]
-    yaw: tuple[float, float] = (0.0, 0.0)  # [rad]
-    weight: float = 1.0
-
-    def to_dict(self) -> dict[str, Any]:
-        if self.distribution == "fixed":
-            return {"distribution": "fixed", "x": self.x[0], "y": self.y[0], "yaw": self.yaw[0]}
-        return {"distribution": "uniform", "x": list(self.x), "y": list(self.y), "yaw": list(self.yaw)}
-
-
-@dataclass(frozen=True)
-class Placement:
-    """Where one object is put at the start of each episode; a single component unless a mixture."""
-
-    object: str
-    distribution: str
-    components: tuple[PlacementComponent, ...]
-    block: int | None = None  # mixture only: episodes per shuffled balanced block (None: drawn by weight)
-
-    def block_counts(self) -> list[int]:
-        """How many episodes of each block take each component (weight / total weight × block)."""
-        total = sum(c.weight for c in self.components)
-        return [int(round(c.weight / total * (self.block or 0))) for c in self.components]
-
-    def to_dict(self) -> dict[str, Any]:
-        if self.distribution == "mixture":
-            comps = [{"weight": c.weight, **c.to_dict()} for c in self.components]
-            out = {"object": self.object, "distribution": "mixture", "components": comps}
-            return out if self.block is None else {**out, "block": self.block}  # the hash of files without it stays
-        return {"object": self.object, **self.components[0].to_dict()}
 
 
 @dataclass(frozen=True)
@@ -304,52 +238,9 @@ def load_named(name: str, directory: str | Path | None = None) -> Protocol:
 # --- validation -------------------------------------------------------------------------------------
 
 
-def _axis(t: Table, key: str, distribution: str, required: bool) -> tuple[float, float]:
-    default = REQUIRED if required else (0.0 if distribution == "fixed" else [0.0, 0.0])
-    if distribution == "fixed":
-        v = t.number(key, default)
-        return (v, v)
-    allowed = "[low, high]: two finite numbers with low <= high"
-    value = t._get(key, (list,), allowed, default)
-    if len(value) != 2 or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
-        t.fail(key, f"expected {allowed}, got {value!r}", allowed)
-    low, high = float(value[0]), float(value[1])
-    if not (math.isfinite(low) and math.isfinite(high) and low <= high):
-        t.fail(key, f"low > high or not finite: {value!r}", allowed)
-    return (low, high)
-
-
-def _component(t: Table, distribution: str, weight: float = 1.0) -> PlacementComponent:
-    x, y = _axis(t, "x", distribution, True), _axis(t, "y", distribution, True)
-    return PlacementComponent(distribution, x, y, _axis(t, "yaw", distribution, False), weight)
-
-
-def _placement(t: Table) -> Placement:
-    obj, distribution = t.name("object"), t.string("distribution", choices=DISTRIBUTIONS)
-    if distribution != "mixture":
-        Table(t.file, t.path, t.data, ("object", "distribution", "x", "y", "yaw"))
-        return Placement(obj, distribution, (_component(t, distribution),))
-    Table(t.file, t.path, t.data, ("object", "distribution", "components", "block"))
-    comps = []
-    for c in t.tables("components", ("weight", "distribution", "x", "y", "yaw")):
-        kind = c.string("distribution", choices=("uniform", "fixed"))
-        comps.append(_component(c, kind, c.number("weight", positive=True)))
-    if not comps:
-        t.fail("components", "a mixture needs at least one component", "one or more component tables")
-    block = t.integer("block", 1, None) if "block" in t.data else None
-    placement = Placement(obj, distribution, tuple(comps), block)
-    if block is not None:
-        total = sum(c.weight for c in comps)
-        if any(abs(c.weight / total * block - n) > 1e-9 for c, n in zip(comps, placement.block_counts(), strict=True)):
-            shares = [round(c.weight / total, 6) for c in comps]
-            allowed = "a block whose share of each component is a whole number"
-            t.fail("block", f"{block} episodes do not split into the shares {shares}", allowed)
-    return placement
-
-
 def _phase(t: Table) -> Phase:
     placements = tuple(
-        _placement(p)
+        parse_placement(p)
         for p in t.tables("placement", ("object", "distribution", "x", "y", "yaw", "components", "block"), [])
     )
     objects = [p.object for p in placements]
@@ -369,46 +260,7 @@ def _phase(t: Table) -> Phase:
 
 
 def _review_codes(t: Table) -> tuple[str, ...]:
-    return _unique(t, "codes", t._get("codes", (list,), "an array of strings", []))
-
-
-def _unique(t: Table, key: str, values: list[Any]) -> tuple[str, ...]:
-    for i, v in enumerate(values):
-        if not isinstance(v, str) or not v.strip():
-            t.fail(f"{key}[{i}]", f"expected a non-empty string, got {v!r}", "non-empty strings")
-    if len(set(values)) != len(values):
-        t.fail(key, f"duplicate entries in {values}", "unique names")
-    return tuple(values)
-
-
-def _profile(t: Table) -> ProfileWeight:
-    from studies.participants.profiles import (
-        PROFILES,  # the profile registry (it loads the participants, MuJoCo with them)
-    )
-
-    return ProfileWeight(t.string("name", choices=PROFILES), t.number("weight", positive=True))
-
-
-def _participants(t: Table) -> ParticipantPlan:
-    kind = t.string("kind", choices=PARTICIPANT_KINDS)
-    training, test = t.integer("training", 0), t.integer("test", 0)
-    if training + test < 1:
-        t.fail("test", "there must be at least one participant", "training + test >= 1")
-    profiles = tuple(_profile(p) for p in t.tables("profiles", ("name", "weight"), []))
-    if kind == "simulated" and not profiles:
-        t.fail("profiles", "simulated participants need at least one profile", "[[participants.profiles]]")
-    if kind == "real" and profiles:
-        t.fail("profiles", "profiles are only for simulated participants", "no profiles when kind = 'real'")
-    _unique(t, "profiles", [p.name for p in profiles])
-    return ParticipantPlan(
-        kind=kind,
-        training=training,
-        test=test,
-        groups=_unique(t, "groups", t._get("groups", (list,), "an array of strings", [])),
-        counterbalance=t.string("counterbalance", "none", COUNTERBALANCE),
-        counterbalance_phases=t.boolean("counterbalance_phases", False),
-        profiles=profiles,
-    )
+    return unique_strings(t, "codes", t._get("codes", (list,), "an array of strings", []))
 
 
 # fmt: off
@@ -418,7 +270,6 @@ _ROOT_KEYS = ("format_version", "name", "version", "description", "notes", "robo
 _PHASE_KEYS = ("name", "role", "episodes", "exploration", "person_present", "timeout_s", "placement",
                "params", "notes")
 # fmt: on
-_PLAN_KEYS = ("kind", "training", "test", "groups", "counterbalance", "counterbalance_phases", "profiles")
 
 
 def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Protocol:
@@ -452,12 +303,12 @@ def parse_protocol(data: Mapping[str, Any], file: str | Path = "<dict>") -> Prot
         LEARNER_CONFIGS[learner_kind](learner_config)
     except LearnerConfigError as e:
         raise ProtocolError(file, e.key, e.problem, e.allowed) from e
-    participants = _participants(root.table("participants", _PLAN_KEYS))
+    participants = parse_participants(root.table("participants", PLAN_KEYS))
     consent = root.table("consent", ("version", "text"))
     phases = tuple(_phase(p) for p in root.tables("phases", _PHASE_KEYS))
     if not phases:
         root.fail("phases", "a protocol needs at least one phase", "one or more [[phases]] tables")
-    _unique(root, "phases", [p.name for p in phases])
+    unique_strings(root, "phases", [p.name for p in phases])
     for role, count in (("training", participants.training), ("test", participants.test)):
         if count and not any(p.role in (role, "all") for p in phases):
             root.fail(

@@ -30,7 +30,8 @@ from typing import Any
 import numpy as np
 
 from studies.errors import ProtocolError
-from studies.protocols.protocol import Phase, Placement, Protocol
+from studies.protocols.placement_spec import Placement
+from studies.protocols.protocol import Phase, Protocol
 from studies.run.seeding import PLACEMENT, SCHEDULE, rng
 
 SCHEDULE_FORMAT_VERSION = 1

@@ -99,3 +99,13 @@ def _check_free(table: Table, key: str, value: Any) -> None:
     items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
     for k, v in items:
         _check_free(table, f"{key}.{k}" if isinstance(k, str) else f"{key}[{k}]", v)
+
+
+def unique_strings(t: Table, key: str, values: list[Any]) -> tuple[str, ...]:
+    """`values`, non-empty strings with no two the same (a protocol's names, groups, codes)."""
+    for i, v in enumerate(values):
+        if not isinstance(v, str) or not v.strip():
+            t.fail(f"{key}[{i}]", f"expected a non-empty string, got {v!r}", "non-empty strings")
+    if len(set(values)) != len(values):
+        t.fail(key, f"duplicate entries in {values}", "unique names")
+    return tuple(values)
