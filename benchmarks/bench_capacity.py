@@ -43,7 +43,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import bench_live  # noqa: E402  (viser's wire format, the protocols, the studio's client side)
+import bench_live  # noqa: E402  (the protocols, the studio's client side)
+import viser_wire  # noqa: E402  (viser's wire format)
 from bench_session_cost import tree_cpu_s  # noqa: E402
 
 PROTOCOL = "pick_and_place"
@@ -105,8 +106,8 @@ class Sessions:
         for _ in range(n):
             s = await asyncio.to_thread(self.studio.create, PROTOCOL)
             url = self.studio.ws(f"/s/{s['id']}/ws?token={s['participant_token']}")
-            ws = await connect(url, subprotocols=[bench_live.SUBPROTOCOL], max_size=None)
-            await ws.send(bench_live.camera_message())
+            ws = await connect(url, subprotocols=[viser_wire.SUBPROTOCOL], max_size=None)
+            await ws.send(viser_wire.camera_message())
             can = await _find_can(ws) if self.teach else None
             self.ids.append(s["id"])
             self.tokens.append(s["participant_token"])
@@ -140,10 +141,10 @@ async def _find_can(ws):
     import numpy as np
 
     while True:
-        messages, buffers, _ = bench_live.decode_frame(await ws.recv())
+        messages, buffers, _ = viser_wire.decode_frame(await ws.recv())
         for m in messages:
             if m.get("type") == "BatchedMeshesMessage" and m["name"].startswith("/grabbable/"):
-                pos = bench_live.batched_positions(m, buffers)
+                pos = viser_wire.batched_positions(m, buffers)
                 d = np.linalg.norm(pos[:, :2] - bench_live.CAN_XY, axis=1)
                 if d.min() < 0.01:
                     return m["name"], int(d.argmin()), pos[int(d.argmin())].copy()
@@ -156,11 +157,11 @@ async def _teach(ws, node: str, index: int, can) -> None:
 
     centre, k = can + np.array([-0.04, 0.0, 0.04]), 0
     try:
-        await ws.send(bench_live.drag_message("start", node, index, can, can))
+        await ws.send(viser_wire.drag_message("start", node, index, can, can))
         while True:
             phase = 2 * np.pi * k / (2 * TEACH_HZ)  # once round every 2 s
             target = centre + 0.04 * np.array([np.cos(phase), np.sin(phase), 0.0])
-            await ws.send(bench_live.drag_message("update", node, index, can, target))
+            await ws.send(viser_wire.drag_message("update", node, index, can, target))
             k += 1
             await asyncio.sleep(1.0 / TEACH_HZ)
     except ConnectionClosed:
@@ -188,12 +189,12 @@ async def flooder(studio: Studio, sid: str, token: str, stop: asyncio.Event) -> 
 
     sent, k = 0, 0
     drag = json.dumps({"kind": "drag", "target": [0.4, 0.1, 0.9]})
-    viser_drag = bench_live.drag_message("update", "/grabbable/sphere", 0, (0.4, 0.1, 0.9), (0.4, 0.2, 0.9))
+    viser_drag = viser_wire.drag_message("update", "/grabbable/sphere", 0, (0.4, 0.1, 0.9), (0.4, 0.2, 0.9))
     while not stop.is_set():
         began = time.monotonic()
         inputs = k % 2 == 0
         url = f"/api/sessions/{sid}/inputs/ws?token={token}" if inputs else f"/s/{sid}/ws?token={token}"
-        options = {} if inputs else {"subprotocols": [bench_live.SUBPROTOCOL]}
+        options = {} if inputs else {"subprotocols": [viser_wire.SUBPROTOCOL]}
         try:
             async with connect(studio.ws(url), max_size=None, **options) as ws:
                 for _ in range(FLOOD):

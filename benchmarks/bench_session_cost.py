@@ -28,7 +28,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_latency  # noqa: E402  (the studio child)
-import bench_live  # noqa: E402  (viser's camera message)
+import bench_live  # noqa: E402
+import viser_wire  # noqa: E402  (viser's camera message)
 
 
 def tree_cpu_s(root: int) -> dict[int, float]:
@@ -60,8 +61,8 @@ async def row(studio, n: int, seconds: float) -> dict:
     try:
         for s in sessions:
             url = studio.ws(f"/s/{s['id']}/ws?token={s['participant_token']}")
-            ws = await connect(url, subprotocols=[bench_live.SUBPROTOCOL], max_size=None)
-            await ws.send(bench_live.camera_message())
+            ws = await connect(url, subprotocols=[viser_wire.SUBPROTOCOL], max_size=None)
+            await ws.send(viser_wire.camera_message())
             sockets.append(ws)
 
             async def read(ws=ws) -> None:
@@ -94,8 +95,8 @@ async def profile(studio, seconds: float, out: Path) -> None:
 
     s = studio.create("pick_and_place")
     url = studio.ws(f"/s/{s['id']}/ws?token={s['participant_token']}")
-    async with connect(url, subprotocols=[bench_live.SUBPROTOCOL], max_size=None) as ws:
-        await ws.send(bench_live.camera_message())
+    async with connect(url, subprotocols=[viser_wire.SUBPROTOCOL], max_size=None) as ws:
+        await ws.send(viser_wire.camera_message())
         reader = asyncio.create_task(_drain(ws))
         await asyncio.sleep(3.0)  # warm-up, and a first report written
         path = out / f"{studio.status(s['id'])['host']['pid']}.json"
